@@ -1,0 +1,34 @@
+# Two user-facing targets, each doing all of its own set-up on a fresh machine:
+#   make demo   the main job (closed loop on the virtual cell; until then: bend the paper's part)
+#   make test   the full test suite
+# Set-up: the system library Open3D needs, a virtual environment at .venv with the package
+# installed editable with its extras, and the bending-machine FMU built (cached by source hash).
+
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+
+.PHONY: demo test setup fmu clean
+
+demo: setup fmu
+	$(BIN)/hairpin-watch demo
+
+test: setup fmu
+	$(BIN)/python -m pytest
+
+setup: $(STAMP)
+
+$(STAMP): pyproject.toml
+	@bash .ci/system-deps
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet -e '.[train,dev]'
+	$(BIN)/rerun analytics disable >/dev/null 2>&1 || true
+	touch $(STAMP)
+
+fmu: setup
+	$(BIN)/hairpin-watch fmu build
+
+clean:
+	rm -rf $(VENV) build .pytest_cache

@@ -1,0 +1,5 @@
+import sys
+
+from hairpin_watch.cli import main
+
+sys.exit(main())
