@@ -1,0 +1,376 @@
+"""The virtual bending cell: the FMU bends, the scanner simulation scans, files land in ``inbox/``.
+
+It behaves like the real cell seen from the shop-floor folder: it waits for the bending program
+``params/next.json``, bends the run's parts with the ``HairpinBender`` FMU (machine effects on, the
+batch's true wire, part scatter), turns each bent part into a swept mesh, scans it with the scanner
+simulation of :mod:`geometry.synth` (noise, holes, random pose) and writes the scan into ``inbox/``
+in chunks, as a scanner does, named ``<part>_run-<N>_<k>.stl``. Then it waits for the next program.
+
+A batch change (``RUN:key=value,...``) switches the true wire properties from that run on; the
+daemon is not told. What the cell really did goes to ``virtual-cell.jsonl`` in the cell folder (one
+line per part: program parameters, the FMU's final angles, the true wire), so that a test or the
+demo can compare the daemon's measurements with the truth.
+
+This module is a library: it takes plain dicts (design elements, conductor wire, material) and
+knows nothing of the application's config file; ``hairpin-watch cell`` reads the config.
+"""
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from plant_fmu.errors import PlantError
+
+#: Keys of the wire spec the FMU knows (conductor sizes, coating, material).
+WIRE_KEYS = ("width_mm", "height_mm", "edge_radius_mm", "coating_mm",
+             "youngs_modulus_gpa", "swift_k_mpa", "swift_eps0", "swift_n")
+PROGRAM_FILE = "next.json"
+TRUTH_FILE = "virtual-cell.jsonl"
+
+
+# ---------------------------------------------------------------------------------------------
+# batch changes
+@dataclass(frozen=True)
+class BatchChange:
+    """From run ``run`` on, the true wire has the values in ``spec`` (others unchanged)."""
+
+    run: int
+    spec: dict[str, float]
+
+
+def parse_batch_change(text: str) -> BatchChange:
+    """``"2:youngs_modulus_gpa=96,swift_k_mpa=470,width_mm=4.53"`` -> BatchChange(2, {...})."""
+    run_text, sep, rest = str(text).partition(":")
+    if not sep or not rest.strip():
+        raise PlantError(f"batch change {text!r}: expected RUN:key=value[,key=value...]")
+    try:
+        run = int(run_text)
+    except ValueError:
+        raise PlantError(f"batch change {text!r}: run {run_text!r} is not an integer") from None
+    if run < 0:
+        raise PlantError(f"batch change {text!r}: run must be >= 0")
+    spec: dict[str, float] = {}
+    for item in rest.split(","):
+        key, eq, value = item.strip().partition("=")
+        key = key.strip()
+        if not eq or key not in WIRE_KEYS:
+            raise PlantError(f"batch change {text!r}: {item.strip()!r} is not key=value with key "
+                             f"one of {', '.join(WIRE_KEYS)}")
+        try:
+            number = float(value)
+        except ValueError:
+            raise PlantError(f"batch change {text!r}: {value!r} is not a number") from None
+        if not np.isfinite(number) or number < 0 or (number == 0 and key != "edge_radius_mm"):
+            raise PlantError(f"batch change {text!r}: {key} must be positive, got {value}")
+        spec[key] = number
+    return BatchChange(run, spec)
+
+
+def wire_for_run(base: dict[str, float], changes: list[BatchChange] | tuple[BatchChange, ...],
+                 run: int) -> dict[str, float]:
+    """The true wire (conductor sizes, coating, material) of run ``run``: ``base`` with every
+    change whose run is <= ``run`` applied in run order."""
+    wire = dict(base)
+    for change in sorted(changes, key=lambda c: c.run):
+        if change.run <= run:
+            wire.update(change.spec)
+    if wire["edge_radius_mm"] >= 0.5 * min(wire["width_mm"], wire["height_mm"]):
+        raise PlantError(f"run {run}: edge_radius_mm {wire['edge_radius_mm']:g} must be below half "
+                         f"the smaller side of {wire['width_mm']:g} x {wire['height_mm']:g}")
+    return wire
+
+
+# ---------------------------------------------------------------------------------------------
+# the bent part as the scanner sees it
+def scanned_extent_mm(wire: dict[str, float], axis: str) -> float:
+    """Extent of the scanned section (conductor + 2 x coating) in the bending plane, mm."""
+    coating_mm = wire.get("coating_mm", 0.1)
+    side_mm = wire["height_mm"] if axis == "h" else wire["width_mm"]
+    return float(side_mm + 2.0 * coating_mm)
+
+
+def bent_elements(elements: list[dict[str, Any]], results: list[dict[str, float]],
+                  wire: dict[str, float]) -> list[dict[str, Any]]:
+    """The design elements of the part as bent: each bend's ``angle_deg`` becomes the FMU's
+    ``final_angle_deg`` and its ``radius_mm`` the inner radius of the bent surface as a scan shows
+    it, ``final_radius_mm`` (centerline) minus half the scanned extent in the bending plane.
+
+    elements: design elements (dicts); results: one dict per bend from ``Bender.bend_part``;
+    wire: the true conductor wire with ``coating_mm``.
+    """
+    bends = [i for i, e in enumerate(elements) if e["kind"] == "B"]
+    if len(bends) != len(results):
+        raise PlantError(f"the part has {len(bends)} bends but the machine made {len(results)}")
+    out = [dict(e) for e in elements]
+    for i, result in zip(bends, results):
+        inner_mm = float(result["final_radius_mm"]) - 0.5 * scanned_extent_mm(wire, out[i]["axis"])
+        if not inner_mm > 0:
+            raise PlantError(f"bend {i}: inner radius {inner_mm:.3f} mm is not positive")
+        out[i]["angle_deg"] = float(result["final_angle_deg"])
+        out[i]["radius_mm"] = inner_mm
+    return out
+
+
+def scan_seed(seed: int, run: int, part: int) -> int:
+    """A scanner seed distinct per (cell seed, run, part), reproducible."""
+    return int(np.random.SeedSequence([int(seed), int(run), int(part), 0x5CA7]).generate_state(1)[0])
+
+
+def part_index(run: int, part: int) -> int:
+    """The FMU's part index (selects the part scatter): distinct per run and part."""
+    return int(run) * 1000 + int(part)
+
+
+def scan_bytes(elements: list[dict[str, Any]], wire: dict[str, float], *, seed: int,
+               sigma_mm: float = 0.01, holes: int = 6) -> bytes:
+    """Sweep the bent part (conductor + coating, as the scanner sees it) and scan it into binary
+    STL bytes: noise ``sigma_mm``, ``holes`` holes, random pose; deterministic for a seed."""
+    from geometry import synth
+
+    wire_mm = synth.scanned_wire(wire)
+    mesh = synth.sweep_mesh(elements, wire_mm)
+    result = synth.scan(mesh, seed=seed, sigma_mm=sigma_mm, holes=holes, random_pose=True)
+    to_bytes = getattr(synth, "to_bytes", None)
+    if to_bytes is not None:
+        return to_bytes(result, "stl") if _takes_two(to_bytes) else to_bytes(result)
+    return result.mesh.export(file_type="stl")
+
+
+def _takes_two(func: Callable) -> bool:
+    import inspect
+
+    try:
+        params = [p for p in inspect.signature(func).parameters.values()
+                  if p.default is inspect.Parameter.empty and p.kind in
+                  (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
+    except (TypeError, ValueError):
+        return False
+    return len(params) >= 2
+
+
+def write_progressively(path: Path, data: bytes, *, chunks: int = 8, delay_s: float = 0.02) -> None:
+    """Write ``data`` to ``path`` under its final name in ``chunks`` pieces with ``delay_s``
+    between them, as a scanner streams its export (the reader must wait for the file to be
+    complete); fsync at the end."""
+    step = max(1, -(-len(data) // max(1, chunks)))
+    with open(path, "wb") as handle:
+        for start in range(0, len(data), step):
+            handle.write(data[start:start + step])
+            handle.flush()
+            if start + step < len(data) and delay_s > 0:
+                time.sleep(delay_s)
+        os.fsync(handle.fileno())
+
+
+# ---------------------------------------------------------------------------------------------
+# programs
+def read_program(path: Path) -> dict[str, Any] | None:
+    """The program in ``path``, or None while it is missing or not (yet) a valid program.
+    The daemon replaces the file atomically, so a read sees the old file or the new one."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+        data = json.loads(text)
+    except (FileNotFoundError, json.JSONDecodeError, UnicodeDecodeError, PermissionError):
+        return None
+    if not isinstance(data, dict) or not isinstance(data.get("run"), int) \
+            or not isinstance(data.get("operations"), list):
+        return None
+    return data
+
+
+def machine_operations(program: dict[str, Any]) -> list[dict[str, Any]]:
+    """The program's bending operations in the FMU driver's shape."""
+    keys = ("feed_mm", "rotation_deg", "axis", "die_radius_mm", "bend_deg")
+    ops = []
+    for i, op in enumerate(program["operations"]):
+        missing = [k for k in keys if k not in op]
+        if missing:
+            raise PlantError(f"program run {program.get('run')}: operation {i} lacks "
+                             f"{', '.join(missing)}")
+        ops.append({k: op[k] for k in keys})
+    return ops
+
+
+# ---------------------------------------------------------------------------------------------
+@dataclass
+class VirtualCell:
+    """A bending cell on a shop-floor folder: FMU machine + scanner simulation.
+
+    cell_dir: the cell folder (``params/`` is read, ``inbox/`` written); elements: the design
+    elements (the reference part); wire: true conductor wire + ``coating_mm`` + material keys
+    (see WIRE_KEYS) of the first batch; part_name: file name prefix.
+    """
+
+    cell_dir: Path
+    elements: list[dict[str, Any]]
+    wire: dict[str, float]
+    parts_per_run: int = 6
+    part_name: str = "part"
+    seed: int = 0
+    batch_changes: list[BatchChange] = field(default_factory=list)
+    part_scatter: float = 1.0
+    machine_overrides: dict[str, float] = field(default_factory=dict)
+    sigma_mm: float = 0.01
+    holes: int = 6
+    chunks: int = 8
+    chunk_delay_s: float = 0.02
+    poll_s: float = 0.1
+    fmu_path: Path | None = None
+    log: Callable[[str], None] = print
+    should_stop: Callable[[], bool] = lambda: False
+
+    def __post_init__(self) -> None:
+        self.cell_dir = Path(self.cell_dir)
+        self.inbox = self.cell_dir / "inbox"
+        self.program_path = self.cell_dir / "params" / PROGRAM_FILE
+        self.truth_path = self.cell_dir / TRUTH_FILE
+        missing = [k for k in WIRE_KEYS if k not in self.wire]
+        if missing:
+            raise PlantError(f"virtual cell: wire lacks {', '.join(missing)}")
+        if self.parts_per_run < 1:
+            raise PlantError("virtual cell: parts_per_run must be at least 1")
+        self._bender = None
+        self.timings_s: dict[str, float] = {"bend": 0.0, "scan": 0.0, "write": 0.0}
+
+    # -- the machine ----------------------------------------------------------------------
+    @property
+    def bender(self):
+        if self._bender is None:
+            from plant_fmu.driver import Bender
+
+            self._bender = Bender(self.fmu_path)
+        return self._bender
+
+    def close(self) -> None:
+        if self._bender is not None:
+            self._bender.close()
+            self._bender = None
+
+    def __enter__(self) -> "VirtualCell":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def bend(self, program: dict[str, Any], part: int) -> tuple[dict[str, float], list[dict]]:
+        """Bend part ``part`` of the program's run; returns (true wire, FMU results per bend)."""
+        run = int(program["run"])
+        wire = wire_for_run(self.wire, self.batch_changes, run)
+        bender = self.bender
+        bender.set_wire(**{k: wire[k] for k in WIRE_KEYS})
+        bender.set_machine(machine_ideal=False, part_scatter=self.part_scatter, seed=self.seed,
+                           **self.machine_overrides)
+        results = bender.bend_part(machine_operations(program), part_index=part_index(run, part))
+        return wire, results
+
+    # -- one part, one run ----------------------------------------------------------------
+    def make_part(self, program: dict[str, Any], part: int) -> tuple[bytes, dict[str, Any]]:
+        """Bend and scan one part; returns (STL bytes, truth record)."""
+        run = int(program["run"])
+        t0 = time.perf_counter()
+        wire, results = self.bend(program, part)
+        t1 = time.perf_counter()
+        elements = bent_elements(self.elements, results, wire)
+        seed = scan_seed(self.seed, run, part)
+        data = scan_bytes(elements, wire, seed=seed, sigma_mm=self.sigma_mm, holes=self.holes)
+        t2 = time.perf_counter()
+        self.timings_s["bend"] += t1 - t0
+        self.timings_s["scan"] += t2 - t1
+        reference = [e["angle_deg"] for e in self.elements if e["kind"] == "B"]
+        record = {
+            "run": run, "part": part, "part_index": part_index(run, part), "scan_seed": seed,
+            "wire": wire,
+            "bend_deg": [op["bend_deg"] for op in program["operations"]],
+            "reference_deg": reference,
+            "final_angle_deg": [r["final_angle_deg"] for r in results],
+            "final_radius_mm": [r["final_radius_mm"] for r in results],
+            "springback_deg": [r["springback_deg"] for r in results],
+            "deviation_deg": [r["final_angle_deg"] - w for r, w in zip(results, reference)],
+        }
+        return data, record
+
+    def file_name(self, run: int, part: int) -> str:
+        return f"{self.part_name}_run-{run}_{part}.stl"
+
+    def make_run(self, program: dict[str, Any]) -> list[dict[str, Any]]:
+        """Bend, scan and deliver the run's ``parts_per_run`` parts into ``inbox/``."""
+        run = int(program["run"])
+        self.inbox.mkdir(parents=True, exist_ok=True)
+        records = []
+        for part in range(self.parts_per_run):
+            if self.should_stop():
+                break
+            data, record = self.make_part(program, part)
+            name = self.file_name(run, part)
+            t0 = time.perf_counter()
+            write_progressively(self.inbox / name, data, chunks=self.chunks,
+                                delay_s=self.chunk_delay_s)
+            self.timings_s["write"] += time.perf_counter() - t0
+            record["file"] = name
+            with open(self.truth_path, "a", encoding="utf-8") as handle:
+                handle.write(json.dumps(record) + "\n")
+            records.append(record)
+        return records
+
+    # -- the cell's loop ------------------------------------------------------------------
+    def wait_program(self, after_run: int | None, timeout_s: float | None = None
+                     ) -> dict[str, Any] | None:
+        """Poll ``params/next.json`` until it holds a run newer than ``after_run`` (any run when
+        None). Returns None when asked to stop; raises PlantError after ``timeout_s``."""
+        start = time.monotonic()
+        while not self.should_stop():
+            program = read_program(self.program_path)
+            if program is not None and (after_run is None or program["run"] > after_run):
+                return program
+            if timeout_s and time.monotonic() - start > timeout_s:
+                wanted = "a program" if after_run is None else f"the program after run {after_run}"
+                raise PlantError(f"virtual cell: no {wanted} in {self.program_path} "
+                                 f"after {timeout_s:g} s")
+            time.sleep(self.poll_s)
+        return None
+
+    def run(self, runs: int | None = None, timeout_s: float | None = None) -> int:
+        """Make ``runs`` runs (forever when None), each with the newest program; returns the
+        number of runs made."""
+        done = 0
+        last_run: int | None = None
+        while runs is None or done < runs:
+            program = self.wait_program(last_run, timeout_s)
+            if program is None:
+                break
+            run = int(program["run"])
+            t0 = time.perf_counter()
+            records = self.make_run(program)
+            if len(records) < self.parts_per_run:  # stopped in the middle
+                break
+            dev = np.mean([r["deviation_deg"] for r in records], axis=0)
+            changed = [c for c in self.batch_changes if c.run == run]
+            note = f" (batch change: {changed[0].spec})" if changed else ""
+            self.log(f"run {run}: {len(records)} parts in {time.perf_counter() - t0:.1f} s, "
+                     f"true mean deviation [{', '.join(f'{d:+.3f}' for d in dev)}] deg{note}")
+            last_run = run
+            done += 1
+        return done
+
+
+def read_truth(cell_dir: Path) -> list[dict[str, Any]]:
+    """The virtual cell's truth records of a cell folder (one per part made)."""
+    path = Path(cell_dir) / TRUTH_FILE
+    if not path.exists():
+        return []
+    return [json.loads(line) for line in path.read_text(encoding="utf-8").splitlines() if line]
+
+
+def true_mean_deviation(cell_dir: Path) -> dict[int, np.ndarray]:
+    """Per run: the mean over its parts of the true deviation (FMU final angle - reference) of
+    each bend, deg."""
+    by_run: dict[int, list] = {}
+    for record in read_truth(cell_dir):
+        by_run.setdefault(record["run"], []).append(record["deviation_deg"])
+    return {run: np.mean(devs, axis=0) for run, devs in sorted(by_run.items())}
