@@ -1,0 +1,369 @@
+"""Synthetic hairpins: design elements -> ideal centerline, swept mesh, simulated scans.
+
+Frame convention (binding for the tests and the virtual cell)
+-------------------------------------------------------------
+- Section frame along the wire: rows ``(t, a_w, a_h)``; ``t`` the unit tangent (direction of travel
+  from the first element to the last), ``a_w`` the width axis, ``a_h = t x a_w`` the height axis
+  (right-handed, so ``a_w x a_h = t``).
+- Start pose: the first element starts at the origin with ``t = +x``, ``a_w = -z``, ``a_h = +y``.
+  So a first bend with axis ``h`` curves toward ``+y`` (a planar ``h`` part lies in the xy-plane) and
+  a first bend with axis ``w`` curves toward ``-z``.
+- Bends: the curvature direction ``d`` (unit, normal to ``t``) of the first bend is ``+a_h`` (axis h)
+  or ``+a_w`` (axis w); its ``rotation_deg`` is ignored (it is 0 by definition). A later bend's ``d``
+  is the previous bend's curvature direction at its end, carried unchanged along the straights and
+  torsions in between (the centerline is straight there), rotated by ``rotation_deg`` about the
+  current ``t`` (right-hand rule). The element's ``axis`` must agree within 1 deg with where that
+  ``d`` lies in the (possibly twisted) section frame (``h``: along +-a_h, ``w``: along +-a_w), else
+  ValueError names the element. In a bend the centerline is an exact circular arc of radius
+  ``rho = radius_mm + extent / 2`` (extent = scanned height for axis h, width for axis w) and the
+  section frame turns rigidly with the tangent about ``b = t x d``.
+- Torsion ``T``: straight centerline; ``a_w, a_h`` turn about ``t`` by ``twist_deg`` (right-hand
+  rule about the direction of travel), linearly over ``length_mm``.
+
+All lengths in mm. ``wire_mm`` is what a scan shows: ``{"width_mm", "height_mm", "edge_radius_mm"}``
+(see :func:`scanned_wire`). Nothing here imports the rest of the project.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+
+from geometry.frames import rotation_matrices, unit
+
+START_FRAME = np.array([[1.0, 0.0, 0.0],    # t
+                        [0.0, 0.0, -1.0],   # a_w
+                        [0.0, 1.0, 0.0]])   # a_h = t x a_w
+AXIS_TOLERANCE_DEG = 1.0
+DEFAULT_COATING_MM = 0.1
+DEFAULT_CHORD_TOL_MM = 1e-4     # max sagitta of arcs (bends, twisted corners) in the samples
+
+
+# ----------------------------------------------------------------------------------------- wire
+def scanned_wire(wire: dict[str, Any]) -> dict[str, float]:
+    """Conductor + coating -> what a scan shows.
+
+    wire: ``width_mm``, ``height_mm``, ``edge_radius_mm`` of the conductor, ``coating_mm``
+    (default 0.1). Returns ``{"width_mm": w + 2c, "height_mm": h + 2c, "edge_radius_mm": r + c}``.
+    """
+    c = float(wire.get("coating_mm", DEFAULT_COATING_MM))
+    return {"width_mm": float(wire["width_mm"]) + 2.0 * c,
+            "height_mm": float(wire["height_mm"]) + 2.0 * c,
+            "edge_radius_mm": float(wire["edge_radius_mm"]) + c}
+
+
+def _wire_sizes(wire_mm: dict[str, Any]) -> tuple[float, float, float]:
+    try:
+        w, h, r = (float(wire_mm[k]) for k in ("width_mm", "height_mm", "edge_radius_mm"))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ValueError(f"wire_mm needs width_mm, height_mm, edge_radius_mm ({exc})") from None
+    if not (w > 0 and h > 0 and 0 <= r < 0.5 * min(w, h) + 1e-12):
+        raise ValueError(f"bad wire section {w:g} x {h:g} r{r:g} mm")
+    return w, h, min(r, 0.5 * min(w, h))
+
+
+def section_area_mm2(wire_mm: dict[str, Any]) -> float:
+    """Closed-form area (mm^2) of the rounded rectangle: w h - (4 - pi) r^2."""
+    w, h, r = _wire_sizes(wire_mm)
+    return w * h - (4.0 - math.pi) * r * r
+
+
+def rounded_rectangle(wire_mm: dict[str, Any], segments_per_corner: int = 8,
+                      spacing_mm: float | None = None) -> np.ndarray:
+    """Section polygon, counter-clockwise in (u along a_w, v along a_h) -> (m, 2) float, mm.
+
+    Corners: ``segments_per_corner`` chords; the inner corner vertices sit slightly outside the
+    arc so that each corner polygon has exactly the quarter disc's area (the polygon's area is the
+    closed form w h - (4 - pi) r^2 up to rounding; the radial error is +-half the chord sagitta).
+    The corner's end points are the exact tangent points, so the flats stay exact. With
+    ``spacing_mm`` the flats get intermediate vertices at most that far apart.
+    """
+    w, h, r = _wire_sizes(wire_mm)
+    n = max(int(segments_per_corner), 1) if r > 0 else 0
+    hw, hh = 0.5 * w - r, 0.5 * h - r
+    centers = np.array([[hw, -hh], [hw, hh], [-hw, hh], [-hw, -hh]])
+    start_angles = np.array([-0.5, 0.0, 0.5, 1.0]) * math.pi
+    if n >= 1:
+        delta = 0.5 * math.pi / n
+        scale = np.ones(n + 1)
+        if n >= 2:
+            # (n-2) s^2 + 2 s = pi / (2 sin delta): equal area of the corner fan and quarter disc
+            a, b, c = n - 2.0, 2.0, -0.5 * math.pi / math.sin(delta)
+            s = (-c / b) if a == 0 else (-b + math.sqrt(b * b - 4 * a * c)) / (2 * a)
+            scale[1:-1] = s
+        ang = np.arange(n + 1) * delta
+    else:
+        scale = np.ones(1)
+        ang = np.zeros(1)
+    loops = []
+    for k in range(4):
+        th = start_angles[k] + ang
+        arc = centers[k] + (r * scale)[:, None] * np.stack([np.cos(th), np.sin(th)], axis=1)
+        loops.append(arc)
+        # flat from the end of this corner to the start of the next one (exclusive both ends)
+        nxt = centers[(k + 1) % 4] + r * np.array([math.cos(start_angles[(k + 1) % 4]),
+                                                    math.sin(start_angles[(k + 1) % 4])])
+        length = float(np.linalg.norm(nxt - arc[-1]))
+        if spacing_mm and length > spacing_mm:
+            m = int(math.ceil(length / spacing_mm))
+            f = (np.arange(1, m) / m)[:, None]
+            loops.append(arc[-1] + f * (nxt - arc[-1]))
+    poly = np.concatenate(loops, axis=0)
+    # drop duplicates (r = 0 corners, zero-length flats)
+    keep = np.ones(len(poly), bool)
+    keep[1:] = np.linalg.norm(np.diff(poly, axis=0), axis=1) > 1e-12
+    if np.linalg.norm(poly[-1] - poly[0]) <= 1e-12:
+        keep[-1] = False
+    return poly[keep]
+
+
+# ----------------------------------------------------------------------------------- centerline
+@dataclass
+class Centerline:
+    """Ideal centerline of a design, sampled along the arc length.
+
+    points_mm: (n, 3) float, mm. frames: (n, 3, 3) float, rows (t, a_w, a_h) per point.
+    arc_mm: (n,) float, arc length from the start, mm. element_index: (n,) int, the element a
+    point belongs to (a boundary point belongs to the element it ends; point 0 to element 0).
+    curvature_per_mm: (n,) float, 1/rho inside bends (and at their end points), else 0.
+    twist_per_mm: (n,) float, deg/mm of section twist in torsions, else 0.
+    bends: per bend element a dict (element_index, start_mm (3,), center_mm (3,), d (3,) curvature
+    direction at the start, b (3,) rotation axis, rho_mm, angle_deg).
+    """
+
+    points_mm: np.ndarray
+    frames: np.ndarray
+    arc_mm: np.ndarray
+    element_index: np.ndarray
+    curvature_per_mm: np.ndarray
+    twist_per_mm: np.ndarray
+    bends: list[dict[str, Any]] = field(default_factory=list)
+
+    @property
+    def tangents(self) -> np.ndarray:
+        """(n, 3) unit tangents."""
+        return self.frames[:, 0]
+
+    @property
+    def length_mm(self) -> float:
+        return float(self.arc_mm[-1])
+
+
+def _kind(e: dict[str, Any], i: int) -> str:
+    k = e.get("kind") if isinstance(e, dict) else None
+    if k not in ("S", "B", "T"):
+        raise ValueError(f"element {i}: kind must be S, B or T, got {k!r}")
+    return k
+
+
+def _positive(e: dict[str, Any], key: str, i: int) -> float:
+    try:
+        v = float(e[key])
+    except (KeyError, TypeError, ValueError):
+        raise ValueError(f"element {i} ({e.get('kind')}): {key} missing or not a number") from None
+    if not (v > 0 and math.isfinite(v)):
+        raise ValueError(f"element {i} ({e.get('kind')}): {key} must be positive, got {v:g}")
+    return v
+
+
+def _max_step_angle(radius_mm: float, chord_tol_mm: float) -> float:
+    """Largest angle step (rad) whose chord on radius_mm sags at most chord_tol_mm."""
+    if chord_tol_mm >= radius_mm:
+        return 0.5 * math.pi
+    return 2.0 * math.acos(1.0 - chord_tol_mm / radius_mm)
+
+
+def _walk(elements: Sequence[dict[str, Any]], wire_mm: dict[str, Any], step_mm: float,
+          chord_tol_mm: float) -> Centerline:
+    """Core sampler behind :func:`centerline` and :func:`sweep_mesh`.
+
+    Straights: ceil(L / step) segments. Bends: enough segments that both the spacing on the
+    outer surface is <= step_mm and the chord sagitta there is <= chord_tol_mm. Torsions: the
+    same for the section corners' helices (radius = half the section diagonal).
+    """
+    if not (step_mm > 0 and math.isfinite(step_mm)):
+        raise ValueError(f"step_mm must be positive, got {step_mm!r}")
+    if not elements:
+        raise ValueError("no elements")
+    w, h, _ = _wire_sizes(wire_mm)
+    half_diag = 0.5 * math.hypot(w, h)
+    cos_tol = math.cos(math.radians(AXIS_TOLERANCE_DEG))
+
+    p = np.zeros(3)
+    frame = START_FRAME.copy()
+    d_prev: np.ndarray | None = None
+    pts, frs, arcs, eidx, curv, twr = [p[None]], [frame[None]], [np.zeros(1)], [np.zeros(1, int)], \
+        [np.zeros(1)], [np.zeros(1)]
+    s0 = 0.0
+    bends: list[dict[str, Any]] = []
+    for i, e in enumerate(elements):
+        kind = _kind(e, i)
+        t, a_w, a_h = frame
+        if kind in ("S", "T"):
+            length = _positive(e, "length_mm", i)
+            tw = math.radians(float(e.get("twist_deg", 0.0))) if kind == "T" else 0.0
+            if not math.isfinite(tw):
+                raise ValueError(f"element {i} (T): twist_deg must be finite")
+            n = max(int(math.ceil(length / step_mm - 1e-9)),
+                    int(math.ceil(abs(tw) / _max_step_angle(half_diag, chord_tol_mm) - 1e-9)), 1)
+            u = np.arange(1, n + 1) / n
+            P = p + (u * length)[:, None] * t
+            psi = (u * tw)[:, None]
+            c, s = np.cos(psi), np.sin(psi)
+            F = np.stack([np.broadcast_to(t, (n, 3)), c * a_w + s * a_h, c * a_h - s * a_w], axis=1)
+            k_arr = np.zeros(n)
+            tw_arr = np.full(n, math.degrees(tw) / length)
+            ds = u * length
+        else:
+            angle = math.radians(_positive(e, "angle_deg", i))
+            radius = _positive(e, "radius_mm", i)
+            axis = e.get("axis", "h")
+            if axis not in ("h", "w"):
+                raise ValueError(f"element {i} (B): axis must be 'h' or 'w', got {axis!r}")
+            if d_prev is None:
+                d = (a_h if axis == "h" else a_w).copy()
+            else:
+                rot = math.radians(float(e.get("rotation_deg", 0.0)))
+                d = math.cos(rot) * d_prev + math.sin(rot) * np.cross(t, d_prev)
+                d = unit(d - np.dot(d, t) * t)
+                along = abs(float(np.dot(d, a_h if axis == "h" else a_w)))
+                if along < cos_tol:
+                    got = "h" if abs(np.dot(d, a_h)) >= abs(np.dot(d, a_w)) else "w"
+                    off = math.degrees(math.acos(min(1.0, along)))
+                    raise ValueError(
+                        f"element {i} (B): axis {axis!r} disagrees with rotation_deg "
+                        f"{float(e.get('rotation_deg', 0.0)):g}: the curvature direction lies "
+                        f"{off:.1f} deg off a_{axis} (it is a '{got}' bend here)")
+            extent = h if axis == "h" else w
+            rho = radius + 0.5 * extent
+            rho_out = rho + 0.5 * extent
+            n = max(int(math.ceil(rho_out * angle / step_mm - 1e-9)),
+                    int(math.ceil(angle / _max_step_angle(rho_out, chord_tol_mm) - 1e-9)), 1)
+            phi = np.arange(1, n + 1) / n * angle
+            b = np.cross(t, d)
+            P = p + rho * (np.sin(phi)[:, None] * t + (1.0 - np.cos(phi))[:, None] * d)
+            R = rotation_matrices(b, phi)
+            F = np.einsum("kij,rj->kri", R, frame)
+            bends.append({"element_index": i, "start_mm": p.copy(), "center_mm": p + rho * d,
+                          "d": d.copy(), "b": b, "rho_mm": rho, "angle_deg": math.degrees(angle)})
+            d_prev = R[-1] @ d
+            k_arr = np.full(n, 1.0 / rho)
+            tw_arr = np.zeros(n)
+            ds = phi * rho
+        pts.append(P)
+        frs.append(F)
+        arcs.append(s0 + ds)
+        eidx.append(np.full(len(P), i, int))
+        curv.append(k_arr)
+        twr.append(tw_arr)
+        p = P[-1].copy()
+        # re-orthonormalize against round-off drift over many elements
+        fr = F[-1]
+        t_ = unit(fr[0])
+        aw_ = unit(fr[1] - np.dot(fr[1], t_) * t_)
+        frame = np.stack([t_, aw_, np.cross(t_, aw_)])
+        s0 = float(arcs[-1][-1])
+    return Centerline(points_mm=np.concatenate(pts), frames=np.concatenate(frs),
+                      arc_mm=np.concatenate(arcs), element_index=np.concatenate(eidx),
+                      curvature_per_mm=np.concatenate(curv), twist_per_mm=np.concatenate(twr),
+                      bends=bends)
+
+
+def centerline(elements: Sequence[dict[str, Any]], wire_mm: dict[str, Any], step_mm: float = 0.2,
+               chord_tol_mm: float = DEFAULT_CHORD_TOL_MM) -> Centerline:
+    """Ideal centerline of a design (exact arcs), points at most ``step_mm`` apart.
+
+    elements: design elements (CONTRACTS.md shape); wire_mm: the scanned section (mm).
+    Bends are sampled at least as densely as their outer surface needs for ``chord_tol_mm``.
+    Raises ValueError naming the element for bad elements or axis/rotation disagreement.
+    """
+    return _walk(elements, wire_mm, step_mm, chord_tol_mm)
+
+
+# ------------------------------------------------------------------------------------ sweep mesh
+def _cap_faces(ring: np.ndarray, loops: np.ndarray, center: int, m: int, start: bool) -> np.ndarray:
+    """Triangles of a flat cap: concentric loops (m-1, M) of vertex ids inside the ring (M,).
+
+    Ring vertices run counter-clockwise about +t; the start cap faces -t, the end cap +t.
+    """
+    rows = [ring] + [loops[k] for k in range(m - 1)]
+    tris = []
+    for o, q in zip(rows[:-1], rows[1:]):
+        o1, q1 = np.roll(o, -1), np.roll(q, -1)
+        tris.append(np.stack([o, o1, q], axis=1))
+        tris.append(np.stack([o1, q1, q], axis=1))
+    inner = rows[-1]
+    tris.append(np.stack([inner, np.roll(inner, -1), np.full(len(inner), center)], axis=1))
+    f = np.concatenate(tris)          # counter-clockwise about +t (normal +t)
+    return f[:, ::-1] if start else f
+
+
+def _sweep_count(elements, wire_mm, step_mm, segments_per_corner, chord_tol_mm) -> int:
+    cl = _walk(elements, wire_mm, step_mm, chord_tol_mm)
+    sec = rounded_rectangle(wire_mm, segments_per_corner, step_mm)
+    w, h, _ = _wire_sizes(wire_mm)
+    m = max(1, int(math.ceil(0.5 * min(w, h) / step_mm)))
+    return 2 * (len(cl.points_mm) - 1) * len(sec) + 2 * (2 * (m - 1) + 1) * len(sec)
+
+
+def sweep_mesh(elements: Sequence[dict[str, Any]], wire_mm: dict[str, Any], step_mm: float = 0.25,
+               section_segments_per_corner: int = 8, chord_tol_mm: float = DEFAULT_CHORD_TOL_MM,
+               target_triangles: int | None = None):
+    """Closed, watertight, outward-oriented swept mesh of a design -> trimesh.Trimesh (mm).
+
+    Rings of the rounded-rectangle section (:func:`rounded_rectangle`, width along a_w, height
+    along a_h, flats subdivided to ``step_mm``) at the samples of :func:`centerline` with
+    ``step_mm`` (denser in bends: chord sagitta <= ``chord_tol_mm`` on the outer surface), joined
+    by triangle strips; flat end caps of concentric loops. With ``target_triangles`` the step is
+    chosen so the face count is close to it (within a few %), ignoring ``step_mm``.
+
+    ``mesh.metadata["synth"]`` holds {"elements", "wire_mm", "face_label" (n_faces,) int8 with
+    0 = side, 1 = start cap, 2 = end cap}; :func:`scan` uses the labels for partial end faces.
+    """
+    import trimesh
+
+    if target_triangles:
+        # faces ~ 1/step^2 (bends are partly tolerance-limited): a few secant updates suffice
+        step = step_mm
+        for _ in range(4):
+            count = _sweep_count(elements, wire_mm, step, section_segments_per_corner, chord_tol_mm)
+            if abs(count - target_triangles) < 0.01 * target_triangles:
+                break
+            step *= math.sqrt(count / float(target_triangles))
+        step_mm = step
+    cl = _walk(elements, wire_mm, step_mm, chord_tol_mm)
+    sec = rounded_rectangle(wire_mm, section_segments_per_corner, step_mm)
+    n_r, n_s = len(cl.points_mm), len(sec)
+    aw, ah = cl.frames[:, 1], cl.frames[:, 2]
+    verts = (cl.points_mm[:, None, :] + sec[None, :, 0, None] * aw[:, None, :]
+             + sec[None, :, 1, None] * ah[:, None, :]).reshape(-1, 3)
+    ids = np.arange(n_r * n_s).reshape(n_r, n_s)
+    a, b = ids[:-1], np.roll(ids[:-1], -1, axis=1)
+    c, d = np.roll(ids[1:], -1, axis=1), ids[1:]
+    side = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3),
+                           np.stack([a, c, d], -1).reshape(-1, 3)])
+
+    w, h, _ = _wire_sizes(wire_mm)
+    m = max(1, int(math.ceil(0.5 * min(w, h) / step_mm)))
+    scales = 1.0 - np.arange(1, m) / m                      # inner loops (m-1,)
+    extra, faces, labels = [], [side], [np.zeros(len(side), np.int8)]
+    next_id = n_r * n_s
+    for end, label in ((0, 1), (n_r - 1, 2)):
+        p, fa, fh = cl.points_mm[end], aw[end], ah[end]
+        loop_uv = scales[:, None, None] * sec[None]          # (m-1, M, 2)
+        lv = p + loop_uv[..., 0, None] * fa + loop_uv[..., 1, None] * fh
+        loop_ids = next_id + np.arange((m - 1) * n_s).reshape(m - 1, n_s)
+        center = next_id + (m - 1) * n_s
+        extra += [lv.reshape(-1, 3), p[None]]
+        next_id = center + 1
+        cap = _cap_faces(ids[end], loop_ids, center, m, start=end == 0)
+        faces.append(cap)
+        labels.append(np.full(len(cap), label, np.int8))
+    vertices = np.concatenate([verts] + extra)
+    faces = np.concatenate(faces)
+    mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=False, validate=False)
+    mesh.metadata["synth"] = {"elements": [dict(e) for e in elements], "wire_mm": dict(wire_mm),
+                              "face_label": np.concatenate(labels), "step_mm": step_mm}
+    return mesh
