@@ -233,7 +233,9 @@ def test_sweep_mesh_surface_lies_on_the_ideal_section():
     assert np.abs(leg[:, 1]).max() == pytest.approx(1.28, abs=1e-12)
     # points in the first bend: distance to the bend axis line (through (60, 5.28), along z)
     # within the outer radius 4 + 2.56 and at least the inner radius 4
-    bend = v[(v[:, 0] > 60.5) & (v[:, 1] < 3.0) & (v[:, 1] > -2)]
+    polar = np.degrees(np.arctan2(v[:, 1] - 5.28, v[:, 0] - 60.0))
+    bend = v[(polar > -89.5) & (polar < -30.5) & (np.hypot(v[:, 0] - 60, v[:, 1] - 5.28) < 7)]
+    assert len(bend) > 1000
     r = np.hypot(bend[:, 0] - 60.0, bend[:, 1] - 5.28)
     assert r.min() >= 4.0 - 1e-9 and r.max() <= 6.56 + 1e-9
 
