@@ -1,0 +1,236 @@
+"""The cell's configuration: ``<cell>/cell.toml``.
+
+Read with :mod:`tomllib`; written by hand-formatting (the file is meant to be read and edited by
+people, so it carries comments). Every key has a default, so a partial file is fine; unknown keys
+are an error (a typo must not silently fall back to a default).
+"""
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from hairpin_watch.errors import UserError
+
+CONFIG_NAME = "cell.toml"
+FOLDERS = ("inbox", "params", "archive", "rejected", "recordings")
+JOURNAL_NAME = "journal.sqlite"
+LOG_NAME = "hairpin-watch.log"
+
+SCAN_SUFFIXES = (".stl", ".ply", ".obj", ".pcd", ".xyz")
+
+#: Defaults, section by section; also the order and comments of a written cell.toml.
+DEFAULTS: dict[str, dict[str, Any]] = {
+    "cell": {
+        "name": "cell",
+        "design": "design.json",
+        "parts_per_run": 1,
+    },
+    "wire": {  # nominal wire spec (conductor sizes; coating on top)
+        "width_mm": 4.5,
+        "height_mm": 2.36,
+        "edge_radius_mm": 0.7,
+        "coating_mm": 0.1,
+    },
+    "material": {
+        "youngs_modulus_gpa": 88.0,
+        "swift_k_mpa": 441.0,
+        "swift_eps0": 0.002,
+        "swift_n": 0.33,
+    },
+    "control": {
+        "gain": 1.0,
+        "dead_band_deg": 0.0,
+        "max_deviation_deg": 10.0,
+        "outlier_deg": 1.0,
+    },
+    "watch": {
+        "observer": "native",
+        "poll_interval_s": 1.0,
+        "settle_s": 1.0,
+        "patterns": ["*"],
+        "ignore_patterns": ["*.tmp", "*.part", ".*", "*~"],
+    },
+    "recording": {
+        "enabled": True,
+        "mesh_cell_mm": 0.6,
+    },
+}
+
+COMMENTS: dict[str, str] = {
+    "cell": "The cell: its name (recording ids are <name>-<YYYY-MM-DD>), the design file (relative to\n"
+            "this folder) and how many measured parts make one run's mean deviation.",
+    "wire": "Nominal wire spec of the batch: copper conductor sizes; the enamel coating comes on top.",
+    "material": "Nominal material: Young's modulus and the Swift flow curve K (eps0 + eps_p)^n.",
+    "control": "Run-by-run control law (paper eq. 1): target -= gain * deviation. A deviation whose\n"
+               "magnitude is below dead_band_deg is ignored. A scan with a deviation above\n"
+               "max_deviation_deg is rejected as implausible. A part whose deviation is more than\n"
+               "outlier_deg from the run's median (3 parts or more) is left out of the mean.",
+    "watch": "observer: \"native\" (inotify) or \"polling\" (network shares send no inotify events).\n"
+             "A scan is taken on a close-after-write event, or when its size and mtime stay unchanged\n"
+             "for settle_s. Files matching ignore_patterns are never touched.",
+    "recording": "Rerun recording under recordings/: one per cell and day. mesh_cell_mm is the vertex\n"
+                 "clustering size used to decimate the logged mesh (0 logs the full mesh).",
+}
+
+
+@dataclass
+class CellConfig:
+    """A cell folder's configuration (the parsed cell.toml)."""
+
+    cell_dir: Path
+    data: dict[str, dict[str, Any]]
+
+    # convenient accessors --------------------------------------------------------------
+    @property
+    def name(self) -> str:
+        return str(self.data["cell"]["name"])
+
+    @property
+    def design_path(self) -> Path:
+        p = Path(self.data["cell"]["design"])
+        return p if p.is_absolute() else self.cell_dir / p
+
+    @property
+    def parts_per_run(self) -> int:
+        return int(self.data["cell"]["parts_per_run"])
+
+    @property
+    def wire(self) -> dict[str, float]:
+        return {k: float(v) for k, v in self.data["wire"].items()}
+
+    @property
+    def material(self) -> dict[str, float]:
+        return {k: float(v) for k, v in self.data["material"].items()}
+
+    @property
+    def control(self) -> dict[str, float]:
+        return {k: float(v) for k, v in self.data["control"].items()}
+
+    @property
+    def watch(self) -> dict[str, Any]:
+        return self.data["watch"]
+
+    @property
+    def recording(self) -> dict[str, Any]:
+        return self.data["recording"]
+
+    def folder(self, name: str) -> Path:
+        return self.cell_dir / name
+
+    @property
+    def journal_path(self) -> Path:
+        return self.cell_dir / JOURNAL_NAME
+
+    @property
+    def log_path(self) -> Path:
+        return self.cell_dir / LOG_NAME
+
+
+def _check(data: dict[str, Any], source: str) -> dict[str, dict[str, Any]]:
+    """Merge ``data`` over the defaults and check every value's type and range."""
+    out = copy.deepcopy(DEFAULTS)
+    for section, values in data.items():
+        if section not in DEFAULTS:
+            raise UserError(f"{source}: unknown section [{section}] "
+                            f"(known: {', '.join(DEFAULTS)})")
+        if not isinstance(values, dict):
+            raise UserError(f"{source}: [{section}] must be a table")
+        for key, value in values.items():
+            if key not in DEFAULTS[section]:
+                raise UserError(f"{source}: unknown key {section}.{key}")
+            default = DEFAULTS[section][key]
+            where = f"{source}: {section}.{key}"
+            if isinstance(default, bool):
+                if not isinstance(value, bool):
+                    raise UserError(f"{where} must be true or false, got {value!r}")
+            elif isinstance(default, (int, float)):
+                if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                        or not math.isfinite(value):
+                    raise UserError(f"{where} must be a number, got {value!r}")
+                if isinstance(default, int) and not isinstance(value, int):
+                    raise UserError(f"{where} must be an integer, got {value!r}")
+            elif isinstance(default, str):
+                if not isinstance(value, str):
+                    raise UserError(f"{where} must be a string, got {value!r}")
+            elif isinstance(default, list):
+                if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+                    raise UserError(f"{where} must be a list of strings")
+            out[section][key] = value
+    c, w = out["control"], out["watch"]
+    if out["cell"]["parts_per_run"] < 1:
+        raise UserError(f"{source}: cell.parts_per_run must be at least 1")
+    if not 0.0 < c["gain"] <= 1.0:
+        raise UserError(f"{source}: control.gain must be in (0, 1], got {c['gain']:g}")
+    for key in ("dead_band_deg", "max_deviation_deg", "outlier_deg"):
+        if c[key] < 0:
+            raise UserError(f"{source}: control.{key} must not be negative")
+    if w["observer"] not in ("native", "polling"):
+        raise UserError(f"{source}: watch.observer must be \"native\" or \"polling\", "
+                        f"got {w['observer']!r}")
+    if w["poll_interval_s"] <= 0 or w["settle_s"] <= 0:
+        raise UserError(f"{source}: watch.poll_interval_s and watch.settle_s must be positive")
+    if not out["cell"]["name"] or any(ch in out["cell"]["name"] for ch in "/\\ "):
+        raise UserError(f"{source}: cell.name must be a non-empty word without / or spaces")
+    return out
+
+
+def load_config(cell_dir: str | Path) -> CellConfig:
+    """Read ``<cell_dir>/cell.toml``; raise UserError when it is missing or wrong."""
+    cell_dir = Path(cell_dir)
+    path = cell_dir / CONFIG_NAME
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise UserError(f"{cell_dir} is no cell folder (no {CONFIG_NAME}); "
+                        f"create one with `hairpin-watch init`") from None
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise UserError(f"{path}: not valid TOML ({str(exc).splitlines()[0]})") from None
+    return CellConfig(cell_dir=cell_dir, data=_check(data, str(path)))
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, str):
+        escaped = value.replace("\\", "\\\\").replace('"', '\\"')
+        return f'"{escaped}"'
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(f"cannot write {value!r} to TOML")
+
+
+def format_config(data: dict[str, dict[str, Any]]) -> str:
+    """Hand-formatted TOML text with comments, sections in the order of DEFAULTS."""
+    lines = ["# hairpin-watch cell configuration (see `hairpin-watch init --help`)", ""]
+    for section in DEFAULTS:
+        for comment in COMMENTS[section].splitlines():
+            lines.append(f"# {comment}")
+        lines.append(f"[{section}]")
+        for key in DEFAULTS[section]:
+            lines.append(f"{key} = {_toml_value(data[section][key])}")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def write_config(cell_dir: str | Path, overrides: dict[str, dict[str, Any]]) -> Path:
+    """Write ``cell.toml`` (defaults with ``overrides``), checked the same way it is read."""
+    cell_dir = Path(cell_dir)
+    path = cell_dir / CONFIG_NAME
+    data = _check(overrides, str(path))
+    # floats stay floats in the file even when given as ints (1 -> 1.0), so the file reads back
+    for section, values in DEFAULTS.items():
+        for key, default in values.items():
+            if isinstance(default, float) and not isinstance(default, bool):
+                data[section][key] = float(data[section][key])
+    path.write_text(format_config(data), encoding="utf-8")
+    return path

@@ -1,0 +1,137 @@
+"""Matching a measured part to its design, and leaving out outlier parts of a run.
+
+A scanner does not know which end of the hairpin is the first leg, so the measured element list
+may run in either direction. Both directions are tried; the one whose bend angles, straight lengths
+and rotations are closest to the design is taken. Reversing a part reverses its element list; a
+bend's ``rotation_deg`` (from the previous bend's plane to its own) then belongs to the bend that
+comes before it in the original order (the value itself is invariant under reversal, see CONTRACTS).
+
+Straights and torsions are both "legs" here (a torsion with a small twist may be measured as a
+straight); the pattern of legs and bends and the number of elements must match the design.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+
+class MatchError(ValueError):
+    """The measured part is not the design's part (element count, kinds or bend axes differ)."""
+
+
+@dataclass
+class Match:
+    """Measured bends, in the design's order (n bends)."""
+
+    direction: str                 # "forward" or "reverse"
+    elements: list[dict[str, Any]]  # measured elements, reordered to the design's direction
+    measured_deg: np.ndarray       # (n,) measured bend angles, deg
+    reference_deg: np.ndarray      # (n,) design bend angles, deg
+    deviation_deg: np.ndarray      # (n,) measured - reference, deg
+    radius_mm: np.ndarray          # (n,) measured inner bend radii, mm
+    rotation_deg: np.ndarray       # (n,) measured bend plane rotations, deg
+
+    def features(self) -> dict[str, Any]:
+        """The journal's 'features' (JSON)."""
+        return {"direction": self.direction,
+                "measured_deg": self.measured_deg.tolist(),
+                "reference_deg": self.reference_deg.tolist(),
+                "deviation_deg": self.deviation_deg.tolist(),
+                "radius_mm": self.radius_mm.tolist(),
+                "rotation_deg": self.rotation_deg.tolist(),
+                "elements": self.elements}
+
+
+def _pattern(elements: list[dict[str, Any]]) -> str:
+    return "".join("B" if e.get("kind") == "B" else "L" for e in elements)
+
+
+def reverse_elements(elements: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The same part traversed from its other end."""
+    rev = [dict(e) for e in reversed(elements)]
+    bend_pos = [i for i, e in enumerate(rev) if e.get("kind") == "B"]
+    rotations = [float(rev[i].get("rotation_deg", 0.0)) for i in bend_pos]
+    # reversed bend m takes the rotation the original stored on the bend after it (= rev m-1)
+    for m, i in enumerate(bend_pos):
+        rev[i]["rotation_deg"] = 0.0 if m == 0 else rotations[m - 1]
+    for e in rev:
+        if e.get("kind") == "T":
+            e["twist_deg"] = float(e.get("twist_deg", 0.0))  # twist sign is direction-invariant
+    return rev
+
+
+def _wrap_deg(a: np.ndarray) -> np.ndarray:
+    return (np.asarray(a, float) + 180.0) % 360.0 - 180.0
+
+
+def _score(measured: list[dict[str, Any]], design: list[dict[str, Any]]) -> tuple[float, list[str]]:
+    """Distance between two element lists of the same pattern, and the axis mismatches."""
+    score = 0.0
+    mismatches = []
+    nb = 0
+    for m, d in zip(measured, design):
+        if d["kind"] == "B":
+            score += abs(m["angle_deg"] - d["angle_deg"])
+            score += 0.1 * abs(float(_wrap_deg(m.get("rotation_deg", 0.0)
+                                               - d.get("rotation_deg", 0.0))))
+            if m.get("axis", "h") != d.get("axis", "h"):
+                mismatches.append(f"bend {nb} axis {m.get('axis')} (design {d.get('axis')})")
+            nb += 1
+        else:
+            score += 0.2 * abs(m.get("length_mm", 0.0) - d.get("length_mm", 0.0))
+    return score + 1000.0 * len(mismatches), mismatches
+
+
+def match_design(measured: list[dict[str, Any]], design: list[dict[str, Any]]) -> Match:
+    """Match measured elements to the design's in the better direction; MatchError otherwise."""
+    want = _pattern(design)
+    got = _pattern(measured)
+    if len(measured) != len(design) or got not in (want, want[::-1]):
+        raise MatchError(f"another part: measured {len(measured)} elements {got.count('B')} bends "
+                         f"({'-'.join(e.get('kind', '?') for e in measured)}), design has "
+                         f"{len(design)} elements {want.count('B')} bends "
+                         f"({'-'.join(e['kind'] for e in design)})")
+    candidates = []
+    if got == want:
+        candidates.append(("forward", [dict(e) for e in measured]))
+    if got[::-1] == want:
+        candidates.append(("reverse", reverse_elements(measured)))
+    scored = [(_score(els, design), direction, els) for direction, els in candidates]
+    scored.sort(key=lambda s: s[0][0])
+    (_, mismatches), direction, els = scored[0]
+    if mismatches:
+        raise MatchError("another part: " + ", ".join(mismatches))
+    bends_m = [e for e in els if e["kind"] == "B"]
+    bends_d = [e for e in design if e["kind"] == "B"]
+    measured_deg = np.array([e["angle_deg"] for e in bends_m], dtype=float)
+    reference_deg = np.array([e["angle_deg"] for e in bends_d], dtype=float)
+    return Match(direction=direction, elements=els, measured_deg=measured_deg,
+                 reference_deg=reference_deg, deviation_deg=measured_deg - reference_deg,
+                 radius_mm=np.array([e.get("radius_mm", np.nan) for e in bends_m], dtype=float),
+                 rotation_deg=np.array([e.get("rotation_deg", 0.0) for e in bends_m], dtype=float))
+
+
+def outlier_parts(deviation_deg: np.ndarray, outlier_deg: float) -> np.ndarray:
+    """Which parts of a run to leave out of the mean.
+
+    deviation_deg: (m, n) deviations of m parts x n bends, deg. A part is an outlier when any of its
+    bends is more than ``outlier_deg`` from that bend's median over the run. Needs at least 3 parts
+    (with 2 the median cannot tell which one is off); never leaves out every part.
+    Returns (m,) bool, True = left out.
+    """
+    dev = np.atleast_2d(np.asarray(deviation_deg, dtype=float))
+    out = np.zeros(dev.shape[0], dtype=bool)
+    if dev.shape[0] < 3 or outlier_deg <= 0:
+        return out
+    distance = np.abs(dev - np.median(dev, axis=0)).max(axis=1)
+    out = distance > outlier_deg
+    return np.zeros_like(out) if out.all() else out
+
+
+def run_deviation(deviation_deg: np.ndarray, outlier_deg: float) -> tuple[np.ndarray, np.ndarray]:
+    """Mean deviation of a run over its parts without outliers: ((n,) deg, (m,) bool left out)."""
+    dev = np.atleast_2d(np.asarray(deviation_deg, dtype=float))
+    out = outlier_parts(dev, outlier_deg)
+    return dev[~out].mean(axis=0), out

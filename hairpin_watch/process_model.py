@@ -1,0 +1,46 @@
+"""The seam to the process metamodel (``models.runtime``): the inverse for a design's bends.
+
+Kept thin on purpose: everything the daemon needs from the metamodel passes through
+:func:`inverse_for`.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from hairpin_watch.design import Design
+
+
+def bend_specs(design: Design, wire: dict[str, float], material: dict[str, float]) -> np.ndarray:
+    """(n, 6) [width_mm, height_mm, edge_radius_mm, die_radius_mm, E_gpa, K_mpa] per bend, with
+    width and height swapped for axis-w bends (the metamodel always sees an axis-h bend)."""
+    rows = []
+    for b in design.bends:
+        w, h = wire["width_mm"], wire["height_mm"]
+        if b.axis == "w":
+            w, h = h, w
+        rows.append([w, h, wire["edge_radius_mm"], b.radius_mm,
+                     material["youngs_modulus_gpa"], material["swift_k_mpa"]])
+    return np.array(rows, dtype=float)
+
+
+def load_metamodel(path: Any = None) -> Any:
+    from models.runtime import Metamodel
+
+    return Metamodel.load(path) if path is not None else Metamodel.load()
+
+
+def inverse_for(metamodel: Any, design: Design, wire: dict[str, float],
+                material: dict[str, float]):
+    """An ``InverseFn`` (see hairpin_watch.control) for the design's bends:
+    target_deg (n,) -> (bend_deg (n,), residual_deg (n,), inside (n,) bool, reasons)."""
+    spec = bend_specs(design, wire, material)
+
+    def inverse(target_deg: np.ndarray):
+        result = metamodel.inverse(np.asarray(target_deg, dtype=float), spec)
+        reasons = list(getattr(result, "reason", None) or [None] * len(spec))
+        return (np.asarray(result.bend_deg, float), np.asarray(result.residual_deg, float),
+                np.asarray(result.inside, bool), reasons)
+
+    return inverse

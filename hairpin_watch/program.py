@@ -1,0 +1,151 @@
+"""Bending program files: ``params/run-<NNNNNN>.json`` per run and ``params/next.json``.
+
+Each file is written atomically: a temporary file in the same folder, written, fsynced, renamed
+over the target (``os.replace``), and the folder fsynced, so a reader on the machine side sees the
+old file or the new one, never a part of one. The document shape is described by
+``hairpin_watch/schemas/bending_program.schema.json`` (see the README).
+"""
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any, Iterable
+
+import numpy as np
+
+from hairpin_watch.design import Design
+
+SCHEMA_NAME = "hairpin-watch/bending-program"
+SCHEMA_VERSION = 1
+SCHEMA_PATH = Path(__file__).with_name("schemas") / "bending_program.schema.json"
+NEXT_NAME = "next.json"
+
+
+def run_file_name(run: int) -> str:
+    return f"run-{run:06d}.json"
+
+
+def _num(x: Any, nd: int = 6) -> float | None:
+    """A JSON number rounded to nd decimals; None for nan/None (JSON has no nan)."""
+    if x is None:
+        return None
+    x = float(x)
+    return None if not np.isfinite(x) else round(x, nd)
+
+
+def operations(design: Design, bend_deg: Iterable[float]) -> list[dict[str, Any]]:
+    """One bending operation per bend: feed_mm, rotation_deg, axis, die_radius_mm, bend_deg."""
+    return [{"feed_mm": _num(b.feed_mm), "rotation_deg": _num(b.rotation_deg), "axis": b.axis,
+             "die_radius_mm": _num(b.radius_mm), "bend_deg": _num(u)}
+            for b, u in zip(design.bends, bend_deg)]
+
+
+def build_program(*, cell: str, design: Design, run: int, created: str,
+                  wire: dict[str, float], material: dict[str, float],
+                  bend_deg: np.ndarray, target_deg: np.ndarray,
+                  residual_deg: np.ndarray, inside: np.ndarray,
+                  measured_deg: np.ndarray | None = None,
+                  deviation_deg: np.ndarray | None = None,
+                  scans: list[dict[str, Any]] | None = None,
+                  alarms: list[str] | None = None) -> dict[str, Any]:
+    """The program document for ``run`` (a JSON-ready dict).
+
+    measured_deg / deviation_deg: (n,) mean of the previous run's parts (None for run 0).
+    scans: the previous run's scans it was made from: {"name", "sha256", "left_out"}.
+    """
+    n = len(design.bends)
+    control = []
+    for k, b in enumerate(design.bends):
+        control.append({
+            "bend": k,
+            "reference_deg": _num(b.angle_deg),
+            "measured_deg": None if measured_deg is None else _num(measured_deg[k]),
+            "deviation_deg": None if deviation_deg is None else _num(deviation_deg[k]),
+            "target_deg": _num(target_deg[k]),
+            "residual_deg": _num(residual_deg[k]),
+            "inside_validity": bool(inside[k]),
+        })
+    assert len(control) == n
+    return {
+        "schema": SCHEMA_NAME,
+        "schema_version": SCHEMA_VERSION,
+        "cell": cell,
+        "part": design.name,
+        "run": int(run),
+        "created": created,
+        "made_from": "metamodel inverse at the reference angles" if run == 0 else
+                     f"run {run - 1} mean deviation (paper eq. 1)",
+        "scans": list(scans or []),
+        "wire": {k: _num(v) for k, v in wire.items()},
+        "material": {k: _num(v) for k, v in material.items()},
+        "operations": operations(design, bend_deg),
+        "tail_feed_mm": _num(design.tail_feed_mm),
+        "control": control,
+        "alarms": list(alarms or []),
+    }
+
+
+def program_text(document: dict[str, Any]) -> str:
+    return json.dumps(document, indent=2) + "\n"
+
+
+def _fsync_dir(folder: Path) -> None:
+    fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def atomic_write_text(path: str | Path, text: str) -> None:
+    """Write ``text`` to ``path`` so that readers see the old or the new content, never a part:
+    temporary file in the same folder (same file system, so the rename is atomic), fsync, rename,
+    fsync the folder (so the rename itself survives a power cut)."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    data = text.encode("utf-8")
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    try:
+        view = memoryview(data)
+        while view:
+            view = view[os.write(fd, view):]
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+    try:
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    _fsync_dir(path.parent)
+
+
+def write_program(params_dir: str | Path, document: dict[str, Any], *,
+                  make_next: bool = True) -> Path:
+    """Write ``run-<NNNNNN>.json`` and (by default) ``next.json``, each atomically. Returns the
+    run file's path. Skips a file whose content is already exactly this (restart recovery)."""
+    params_dir = Path(params_dir)
+    text = program_text(document)
+    targets = [params_dir / run_file_name(document["run"])]
+    if make_next:
+        targets.append(params_dir / NEXT_NAME)
+    for target in targets:
+        try:
+            if target.read_text(encoding="utf-8") == text:
+                continue
+        except (FileNotFoundError, UnicodeDecodeError):
+            pass
+        atomic_write_text(target, text)
+    return targets[0]
+
+
+def load_schema() -> dict[str, Any]:
+    return json.loads(SCHEMA_PATH.read_text(encoding="utf-8"))
+
+
+def validate_program(document: dict[str, Any]) -> None:
+    """Raise jsonschema.ValidationError when the document does not follow the schema."""
+    import jsonschema
+
+    jsonschema.validate(document, load_schema(), cls=jsonschema.Draft202012Validator)

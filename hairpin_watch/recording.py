@@ -1,0 +1,229 @@
+"""The Rerun recording of a cell: one recording per cell and day, for review in the viewer.
+
+Recording id ``<cell>-<YYYY-MM-DD>``, file ``recordings/<cell>-<YYYY-MM-DD>.rrd``. A restart on the
+same day cannot append to a finished .rrd, so it writes ``<cell>-<YYYY-MM-DD>.<k>.rrd`` with the
+same recording id; the viewer merges files of one recording id. Flushed after every scan; closing
+(SIGTERM) flushes and writes the footer.
+
+Entities:
+- ``/scan/mesh``        the scan (decimated by vertex clustering) or its points
+- ``/scan/centerline``  the centerline, coloured by curvature
+- ``/scan/elements/<i>_<kind>``  the centerline cut into elements (bends orange, legs blue)
+- ``/metrics/bend_<k>/{measured_deg,reference_deg,deviation_deg}``  per scan, timeline ``run``
+- ``/metrics/bend_<k>/{bend_deg,target_deg}``  per program, at the run it is for
+- ``/log``              every event (accepts, rejects, alarms, programs)
+- ``/program``          the newest bending program as a text document
+"""
+from __future__ import annotations
+
+import json
+from datetime import date, datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+APPLICATION_ID = "hairpin-watch"
+BEND_RGB = np.array([255, 140, 0], dtype=np.uint8)
+LEG_RGB = np.array([40, 120, 255], dtype=np.uint8)
+
+
+def decimate_mesh(vertices_mm: np.ndarray, faces: np.ndarray, cell_mm: float
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Vertex-clustering decimation: vertices (v, 3) mm snapped into cubes of ``cell_mm``, merged
+    to their cluster mean; faces (f, 3) re-indexed, collapsed and duplicate faces dropped.
+    Vectorized, linear time (Open3D's quadric decimation costs ~1 s for 125k triangles)."""
+    vertices_mm = np.asarray(vertices_mm, float)
+    faces = np.asarray(faces, dtype=np.int64)
+    if cell_mm <= 0 or len(faces) == 0:
+        return vertices_mm, faces
+    keys = np.floor(vertices_mm / cell_mm).astype(np.int64)
+    _, cluster, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    cluster = cluster.reshape(-1)
+    centres = np.zeros((len(counts), 3))
+    np.add.at(centres, cluster, vertices_mm)
+    centres /= counts[:, None]
+    f = cluster[faces]
+    keep = (f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])
+    f = f[keep]
+    if len(f):
+        f = np.unique(f, axis=0)
+    return centres.astype(np.float32), f.astype(np.uint32)
+
+
+def curvature_of(points_mm: np.ndarray) -> np.ndarray:
+    """Discrete curvature (m,) 1/mm of a polyline (m, 3) mm: turning angle / mean segment length."""
+    p = np.asarray(points_mm, float)
+    if len(p) < 3:
+        return np.zeros(len(p))
+    d = np.diff(p, axis=0)
+    seg = np.linalg.norm(d, axis=1)
+    t = d / np.maximum(seg, 1e-12)[:, None]
+    cos = np.clip((t[:-1] * t[1:]).sum(axis=1), -1.0, 1.0)
+    k = np.arccos(cos) / np.maximum(0.5 * (seg[:-1] + seg[1:]), 1e-12)
+    return np.concatenate([[k[0]], k, [k[-1]]])
+
+
+def colormap(values: np.ndarray) -> np.ndarray:
+    """(m,) -> (m, 3) uint8, blue (low) to red (high), scaled to the values' range."""
+    v = np.asarray(values, float)
+    span = np.nanmax(v) - np.nanmin(v) if len(v) else 0.0
+    x = np.zeros_like(v) if span <= 0 else (v - np.nanmin(v)) / span
+    x = np.nan_to_num(x)
+    return np.stack([255 * x, 60 + 80 * (1 - np.abs(2 * x - 1)), 255 * (1 - x)],
+                    axis=1).astype(np.uint8)
+
+
+def element_spans(elements: list[dict[str, Any]], n_points: int, total_mm: float) -> np.ndarray:
+    """(len(elements) + 1,) point indices where each element starts along a centerline of
+    n_points points, from the elements' lengths (bend arcs: centerline radius x angle), scaled to
+    the centerline's length ``total_mm`` (the analysis may cut the ends a little)."""
+    lengths = []
+    for e in elements:
+        if e.get("kind") == "B":
+            r = e.get("centerline_radius_mm", e.get("radius_mm", 0.0))
+            lengths.append(float(r) * np.radians(float(e.get("angle_deg", 0.0))))
+        else:
+            lengths.append(float(e.get("length_mm", 0.0)))
+    cum = np.concatenate([[0.0], np.cumsum(lengths)])
+    if cum[-1] <= 0:
+        return np.linspace(0, n_points - 1, len(elements) + 1).astype(int)
+    return np.round(cum / cum[-1] * (n_points - 1)).astype(int)
+
+
+class Recorder:
+    """Writes the cell's recording. One thread (the daemon's) uses it."""
+
+    def __init__(self, folder: str | Path, cell: str, *, mesh_cell_mm: float = 0.6,
+                 enabled: bool = True):
+        self.folder = Path(folder)
+        self.cell = cell
+        self.mesh_cell_mm = float(mesh_cell_mm)
+        self.enabled = enabled
+        self.rec = None
+        self.day: date | None = None
+        self.path: Path | None = None
+
+    # stream management ---------------------------------------------------------------------
+    @staticmethod
+    def blueprint():
+        import rerun.blueprint as rrb
+
+        return rrb.Blueprint(
+            rrb.Horizontal(
+                rrb.Spatial3DView(origin="/scan", name="scan"),
+                rrb.Vertical(
+                    rrb.TimeSeriesView(origin="/metrics", name="bends per run"),
+                    rrb.TextLogView(origin="/log", name="log"),
+                    rrb.TextDocumentView(origin="/program", name="program"),
+                ),
+                column_shares=[3, 2],
+            ),
+            collapse_panels=False,
+        )
+
+    def recording_id(self, day: date) -> str:
+        return f"{self.cell}-{day.isoformat()}"
+
+    def _open(self, day: date) -> None:
+        import rerun as rr
+
+        self.close()
+        self.folder.mkdir(parents=True, exist_ok=True)
+        rid = self.recording_id(day)
+        path = self.folder / f"{rid}.rrd"
+        k = 1
+        while path.exists():
+            path = self.folder / f"{rid}.{k}.rrd"
+            k += 1
+        self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=rid, send_properties=False)
+        self.rec.save(path, default_blueprint=self.blueprint())
+        self.day, self.path = day, path
+
+    def _stream(self, run: int | None):
+        """The stream for today (rotating at midnight, local time), with times set."""
+        if not self.enabled:
+            return None
+        now = datetime.now(timezone.utc)
+        today = datetime.now().date()
+        if self.rec is None or today != self.day:
+            self._open(today)
+        self.rec.set_time("wall_time", timestamp=now)
+        if run is not None:
+            self.rec.set_time("run", sequence=int(run))
+        return self.rec
+
+    def flush(self) -> None:
+        if self.rec is not None:
+            self.rec.flush()
+
+    def close(self) -> None:
+        """Flush and write the footer (a clean file for `rerun rrd verify`)."""
+        if self.rec is not None:
+            self.rec.flush()
+            self.rec.disconnect()
+            self.rec = None
+
+    # logging -------------------------------------------------------------------------------
+    def event(self, text: str, level: str = "INFO", run: int | None = None) -> None:
+        import rerun as rr
+
+        rec = self._stream(run)
+        if rec is None:
+            return
+        rec.log("/log", rr.TextLog(text, level=getattr(rr.TextLogLevel, level, level)))
+
+    def scan(self, *, run: int, measurement: Any, match: Any, name: str) -> None:
+        """The geometry and the per-bend series of one accepted scan."""
+        import rerun as rr
+
+        rec = self._stream(run)
+        if rec is None:
+            return
+        v, f = measurement.vertices_mm, measurement.faces
+        if v is not None and f is not None and len(f):
+            dv, df = decimate_mesh(v, f, self.mesh_cell_mm)
+            rec.log("/scan/mesh", rr.Mesh3D(vertex_positions=dv, triangle_indices=df,
+                                            albedo_factor=[200, 200, 210, 255]))
+        elif v is not None and len(v):
+            step = max(1, len(v) // 50_000)
+            rec.log("/scan/mesh", rr.Points3D(v[::step], radii=0.05))
+        c = measurement.centerline_mm
+        if len(c) >= 2:
+            curv = measurement.curvature_per_mm
+            if curv is None or len(curv) != len(c):
+                curv = curvature_of(c)
+            rec.log("/scan/centerline", rr.Points3D(c, colors=colormap(curv), radii=0.35))
+            elements = match.elements if match is not None else measurement.elements
+            total = float(np.linalg.norm(np.diff(c, axis=0), axis=1).sum())
+            spans = element_spans(elements, len(c), total)
+            rec.log("/scan/elements", rr.Clear(recursive=True))
+            for i, e in enumerate(elements):
+                seg = c[spans[i]:spans[i + 1] + 1]
+                if len(seg) < 2:
+                    continue
+                rgb = BEND_RGB if e.get("kind") == "B" else LEG_RGB
+                label = (f"B {e.get('angle_deg', 0):.2f} deg" if e.get("kind") == "B"
+                         else f"{e.get('kind')} {e.get('length_mm', 0):.1f} mm")
+                rec.log(f"/scan/elements/{i:02d}_{e.get('kind')}",
+                        rr.LineStrips3D([seg], colors=[rgb], radii=0.5, labels=[label]))
+        if match is not None:
+            for k in range(len(match.measured_deg)):
+                base = f"/metrics/bend_{k}"
+                rec.log(f"{base}/measured_deg", rr.Scalars([float(match.measured_deg[k])]))
+                rec.log(f"{base}/reference_deg", rr.Scalars([float(match.reference_deg[k])]))
+                rec.log(f"{base}/deviation_deg", rr.Scalars([float(match.deviation_deg[k])]))
+
+    def program(self, document: dict[str, Any]) -> None:
+        """The program's bending parameters and targets at its run, and the document itself."""
+        import rerun as rr
+
+        rec = self._stream(document["run"])
+        if rec is None:
+            return
+        for k, (op, c) in enumerate(zip(document["operations"], document["control"])):
+            rec.log(f"/metrics/bend_{k}/bend_deg", rr.Scalars([float(op["bend_deg"])]))
+            rec.log(f"/metrics/bend_{k}/target_deg", rr.Scalars([float(c["target_deg"])]))
+        text = (f"# run {document['run']} — {document['part']} @ {document['cell']}\n\n"
+                "```json\n" + json.dumps(document, indent=2) + "\n```\n")
+        rec.log("/program", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN))
