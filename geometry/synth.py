@@ -71,14 +71,16 @@ def section_area_mm2(wire_mm: dict[str, Any]) -> float:
 
 
 def rounded_rectangle(wire_mm: dict[str, Any], segments_per_corner: int = 8,
-                      spacing_mm: float | None = None) -> np.ndarray:
+                      spacing_mm: float | None = None, equal_area: bool = True) -> np.ndarray:
     """Section polygon, counter-clockwise in (u along a_w, v along a_h) -> (m, 2) float, mm.
 
-    Corners: ``segments_per_corner`` chords; the inner corner vertices sit slightly outside the
-    arc so that each corner polygon has exactly the quarter disc's area (the polygon's area is the
-    closed form w h - (4 - pi) r^2 up to rounding; the radial error is +-half the chord sagitta).
-    The corner's end points are the exact tangent points, so the flats stay exact. With
-    ``spacing_mm`` the flats get intermediate vertices at most that far apart.
+    Corners: ``segments_per_corner`` chords. With ``equal_area`` the inner corner vertices sit
+    slightly outside the arc (r=0.8, 8 segments: +0.003 mm) so that each corner polygon has
+    exactly the quarter disc's area (the polygon's area is the closed form w h - (4 - pi) r^2 up
+    to rounding); without it every vertex lies on the exact arc and the chords cut inside (up to
+    r (1 - cos(pi / (4 n))), 0.004 mm for r=0.8, n=8). The corners' end points are the exact
+    tangent points, so the flats are exact either way. With ``spacing_mm`` the flats get
+    intermediate vertices at most that far apart.
     """
     w, h, r = _wire_sizes(wire_mm)
     n = max(int(segments_per_corner), 1) if r > 0 else 0
@@ -88,7 +90,7 @@ def rounded_rectangle(wire_mm: dict[str, Any], segments_per_corner: int = 8,
     if n >= 1:
         delta = 0.5 * math.pi / n
         scale = np.ones(n + 1)
-        if n >= 2:
+        if n >= 2 and equal_area:
             # (n-2) s^2 + 2 s = pi / (2 sin delta): equal area of the corner fan and quarter disc
             a, b, c = n - 2.0, 2.0, -0.5 * math.pi / math.sin(delta)
             s = (-c / b) if a == 0 else (-b + math.sqrt(b * b - 4 * a * c)) / (2 * a)
@@ -310,7 +312,7 @@ def _sweep_count(elements, wire_mm, step_mm, segments_per_corner, chord_tol_mm) 
 
 def sweep_mesh(elements: Sequence[dict[str, Any]], wire_mm: dict[str, Any], step_mm: float = 0.25,
                section_segments_per_corner: int = 8, chord_tol_mm: float = DEFAULT_CHORD_TOL_MM,
-               target_triangles: int | None = None):
+               target_triangles: int | None = None, equal_area_corners: bool = True):
     """Closed, watertight, outward-oriented swept mesh of a design -> trimesh.Trimesh (mm).
 
     Rings of the rounded-rectangle section (:func:`rounded_rectangle`, width along a_w, height
@@ -318,6 +320,8 @@ def sweep_mesh(elements: Sequence[dict[str, Any]], wire_mm: dict[str, Any], step
     ``step_mm`` (denser in bends: chord sagitta <= ``chord_tol_mm`` on the outer surface), joined
     by triangle strips; flat end caps of concentric loops. With ``target_triangles`` the step is
     chosen so the face count is close to it (within a few %), ignoring ``step_mm``.
+    ``equal_area_corners``: see :func:`rounded_rectangle` (True: the volume is exact; False: all
+    vertices on the exact surface).
 
     ``mesh.metadata["synth"]`` holds {"elements", "wire_mm", "face_label" (n_faces,) int8 with
     0 = side, 1 = start cap, 2 = end cap}; :func:`scan` uses the labels for partial end faces.
@@ -334,7 +338,7 @@ def sweep_mesh(elements: Sequence[dict[str, Any]], wire_mm: dict[str, Any], step
             step *= math.sqrt(count / float(target_triangles))
         step_mm = step
     cl = _walk(elements, wire_mm, step_mm, chord_tol_mm)
-    sec = rounded_rectangle(wire_mm, section_segments_per_corner, step_mm)
+    sec = rounded_rectangle(wire_mm, section_segments_per_corner, step_mm, equal_area_corners)
     n_r, n_s = len(cl.points_mm), len(sec)
     aw, ah = cl.frames[:, 1], cl.frames[:, 2]
     verts = (cl.points_mm[:, None, :] + sec[None, :, 0, None] * aw[:, None, :]
@@ -365,7 +369,10 @@ def sweep_mesh(elements: Sequence[dict[str, Any]], wire_mm: dict[str, Any], step
     faces = np.concatenate(faces)
     mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=False, validate=False)
     mesh.metadata["synth"] = {"elements": [dict(e) for e in elements], "wire_mm": dict(wire_mm),
-                              "face_label": np.concatenate(labels), "step_mm": step_mm}
+                              "face_label": np.concatenate(labels), "step_mm": step_mm,
+                              "section_segments_per_corner": section_segments_per_corner,
+                              "chord_tol_mm": chord_tol_mm,
+                              "equal_area_corners": equal_area_corners}
     return mesh
 
 
@@ -458,7 +465,10 @@ def _resize(mesh, target_triangles: int, rng: np.random.Generator):
     meta = mesh.metadata.get("synth") if mesh.metadata else None
     if meta is not None:
         # our own sweep: re-sweep at the requested density (exact surface) if it is untouched
-        again = sweep_mesh(meta["elements"], meta["wire_mm"], target_triangles=target_triangles)
+        again = sweep_mesh(meta["elements"], meta["wire_mm"], target_triangles=target_triangles,
+                           section_segments_per_corner=meta.get("section_segments_per_corner", 8),
+                           chord_tol_mm=meta.get("chord_tol_mm", DEFAULT_CHORD_TOL_MM),
+                           equal_area_corners=meta.get("equal_area_corners", True))
         if np.allclose(again.bounds, mesh.bounds, atol=1e-6):
             return again, _face_label(again)
     labels = _face_label(mesh)
@@ -674,16 +684,28 @@ def to_bytes(result: ScanResult, fmt: str) -> bytes:
     return (head + body + "\n").encode()
 
 
-def write_scan(result: ScanResult, path, ascii: bool = False):
-    """Write a scan by the path's suffix (.stl .ply .obj for meshes, .ply .pcd .xyz for points);
+def _format_of(path) -> str:
+    """The scan format named by a path: its last known suffix (``a.stl.tmp`` -> stl)."""
+    for suffix in reversed(path.suffixes):
+        fmt = suffix.lower().lstrip(".")
+        if fmt in ("stl", "ply", "obj", "pcd", "xyz"):
+            return fmt
+    raise ValueError(f"{path.name}: no scan format in the name (.stl .ply .obj .pcd .xyz)")
+
+
+def write_scan(result: ScanResult, path, ascii: bool = False, fmt: str | None = None):
+    """Write a scan (.stl .ply .obj for meshes, .ply .pcd .xyz for points).
+
+    The format is ``fmt`` or else the path's last known suffix (so ``.a.stl.tmp`` writes STL);
     ``ascii=True`` writes ASCII STL. Atomic: a hidden temp file in the same folder is renamed into
-    place, so a folder watcher never sees a half-written scan. Returns the Path."""
+    place, so a folder watcher never sees a half-written scan. Returns the Path.
+    """
     import os
     import tempfile
     from pathlib import Path
 
     path = Path(path)
-    fmt = path.suffix.lower().lstrip(".")
+    fmt = (fmt or _format_of(path)).lower().lstrip(".")
     if fmt == "stl" and ascii:
         fmt = "stl_ascii"
     data = to_bytes(result, fmt)

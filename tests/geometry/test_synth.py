@@ -473,3 +473,30 @@ def test_bad_format_and_bad_elements_raise(tmp_path):
         synth.centerline([PAPER[0], {"kind": "B", "angle_deg": -5, "radius_mm": 4}], WIRE_MM)
     with pytest.raises(ValueError, match="element 0"):
         synth.centerline([{"kind": "Q"}], WIRE_MM)
+
+
+def test_exact_vertex_option_puts_every_vertex_on_the_surface():
+    w, h, r = WIRE_MM["width_mm"], WIRE_MM["height_mm"], WIRE_MM["edge_radius_mm"]
+    poly = synth.rounded_rectangle(WIRE_MM, 8, 0.25, equal_area=False)
+    cu, cv = np.abs(poly[:, 0]) - (w / 2 - r), np.abs(poly[:, 1]) - (h / 2 - r)
+    corner = (cu > 1e-12) & (cv > 1e-12)
+    assert corner.sum() == 4 * 7
+    np.testing.assert_allclose(np.hypot(cu[corner], cv[corner]), r, rtol=1e-12)
+    mesh = synth.sweep_mesh(PAPER, WIRE_MM, equal_area_corners=False)
+    assert mesh.is_watertight
+    # chords cut inside: a little less volume than the closed form, by the known polygon deficit
+    length = synth.centerline(PAPER, WIRE_MM).length_mm
+    deficit = 4 * 0.5 * r * r * (math.pi / 2 - 8 * math.sin(math.pi / 16))
+    assert mesh.volume == pytest.approx((w * h - (4 - math.pi) * r * r - deficit) * length, rel=1e-5)
+
+
+def test_write_scan_takes_the_last_known_suffix(tmp_path):
+    import trimesh
+
+    r = synth.scan(synth.sweep_mesh(PAPER, WIRE_MM, step_mm=0.5), seed=1)
+    path = synth.write_scan(r, tmp_path / ".part.stl.tmp")
+    assert path.read_bytes()[:5] != b"solid"
+    assert len(trimesh.load(path, file_type="stl").faces) == len(r.mesh.faces)
+    assert synth.to_bytes(r, "stl") == path.read_bytes()
+    with pytest.raises(ValueError, match="no scan format"):
+        synth.write_scan(r, tmp_path / "part.tmp")
