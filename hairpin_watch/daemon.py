@@ -229,16 +229,18 @@ class Daemon:
         name = path.name
         sha = sha256_bytes(data)
         del data
-        known = self.journal.known(name, sha)
+        known = self.journal.unfiled(name, sha)
         if known is not None:
             return self._finish_known(path, known)
         first = self.journal.first_by_sha(sha)
         if first is not None:
             with self.journal.transaction():
-                self.journal.add_scan(name=name, sha256=sha, status="duplicate", run=first["run"],
-                                      duplicate_of=first["id"],
-                                      error=f"same content as {first['name']} ({first['status']})")
+                scan_id = self.journal.add_scan(
+                    name=name, sha256=sha, status="duplicate", run=first["run"],
+                    duplicate_of=first["id"],
+                    error=f"same content as {first['name']} ({first['status']})")
             self._move(path, self.config.folder("archive"), sha)
+            self.journal.mark_filed(scan_id)
             out = Outcome(name, sha, "duplicate", run=first["run"],
                           reason=f"same content as {first['name']} ({first['status']})")
             self._event("WARN", f"duplicate {name}: {out.reason}; no effect", run=first["run"])
@@ -290,6 +292,7 @@ class Daemon:
             scan_id = self.journal.add_scan(name=name, sha256=sha, status="rejected", error=reason,
                                             features={"kind": kind})
         self._move_rejected(path, name, sha, kind, reason, scan_id)
+        self.journal.mark_filed(scan_id)
         self._event("WARN", f"rejected {name} [{kind}]: {reason}; program unchanged")
         self.recorder.flush()
         return Outcome(name, sha, "rejected", reason=reason, kind=kind)
@@ -312,8 +315,8 @@ class Daemon:
         left_out: list[str] = []
         note = ""
         with self.journal.transaction():
-            self.journal.add_scan(name=name, sha256=sha, status="accepted", run=run,
-                                  features=features)
+            scan_id = self.journal.add_scan(name=name, sha256=sha, status="accepted", run=run,
+                                            features=features)
             run_row = self.journal.run_row(run)
             parts = self.journal.accepted_parts(run)
             n_parts = self.config.parts_per_run
@@ -327,6 +330,7 @@ class Daemon:
         if doc is not None:
             program.write_program(self.params, doc)
         self._move(path, self.config.folder("archive"), sha)
+        self.journal.mark_filed(scan_id)
         dev = ", ".join(f"{d:+.3f}" for d in match.deviation_deg)
         self._event("INFO", f"accepted {name} for run {run} ({match.direction}): deviation "
                     f"[{dev}] deg{note}", run=run)
@@ -340,8 +344,8 @@ class Daemon:
                             f"median)", run=run)
             for alarm in doc["alarms"]:
                 self._event("WARN", f"alarm: {alarm}", run=doc["run"])
-            self._event("INFO", f"run {doc['run']} issued: bend_deg "
-                        f"[{', '.join(f'{op['bend_deg']:.3f}' for op in doc['operations'])}] from "
+            bends = ", ".join(f"{op['bend_deg']:.3f}" for op in doc["operations"])
+            self._event("INFO", f"run {doc['run']} issued: bend_deg [{bends}] from "
                         f"{len(doc['scans'])} part(s) of run {run}", run=doc["run"])
             self.recorder.program(doc)
         self.recorder.flush()
@@ -383,6 +387,7 @@ class Daemon:
             self._move_rejected(path, row["name"], row["sha256"], kind, row["error"], row["id"])
         else:
             self._move(path, self.config.folder("archive"), row["sha256"])
+        self.journal.mark_filed(row["id"])
         self._event("INFO", f"{row['name']} was {status} before the restart; file moved")
         return Outcome(row["name"], row["sha256"], status, run=row["run"], reason=row["error"],
                        recovered=True)

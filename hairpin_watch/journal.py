@@ -26,7 +26,8 @@ CREATE TABLE IF NOT EXISTS scans (
     features TEXT,
     error TEXT,
     duplicate_of INTEGER,
-    received_at TEXT NOT NULL
+    received_at TEXT NOT NULL,
+    filed_at TEXT
 );
 CREATE INDEX IF NOT EXISTS scans_sha ON scans (sha256);
 CREATE INDEX IF NOT EXISTS scans_run ON scans (run, status);
@@ -87,6 +88,16 @@ class Journal:
              None if features is None else json.dumps(features), error, duplicate_of,
              received_at or utc_now()))
         return int(cur.lastrowid)
+
+    def mark_filed(self, scan_id: int) -> None:
+        """The scan's file has been moved to archive/ or rejected/ (its effects are complete)."""
+        self.db.execute("UPDATE scans SET filed_at = ? WHERE id = ?", (utc_now(), scan_id))
+
+    def unfiled(self, name: str, sha256: str) -> sqlite3.Row | None:
+        """A decided scan whose file was not moved yet (a crash between commit and move)."""
+        return self.db.execute(
+            "SELECT * FROM scans WHERE name = ? AND sha256 = ? AND filed_at IS NULL "
+            "ORDER BY id DESC LIMIT 1", (name, sha256)).fetchone()
 
     def mark_outliers(self, scan_ids: Iterable[int]) -> None:
         self.db.executemany("UPDATE scans SET outlier = 1 WHERE id = ?", [(i,) for i in scan_ids])

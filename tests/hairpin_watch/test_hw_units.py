@@ -1,0 +1,186 @@
+"""Config, journal, control law, matching, program files: the daemon's pure and file parts."""
+from __future__ import annotations
+
+import json
+import threading
+
+import numpy as np
+import pytest
+
+from hairpin_watch import config, control, matching, program
+from hairpin_watch.design import load_design
+from hairpin_watch.errors import UserError
+from hairpin_watch.journal import Journal
+
+from hwkit import PAPER, SPATIAL, design_dict
+
+
+# --------------------------------------------------------------------------------- config
+def test_config_roundtrip_and_errors(tmp_path):
+    path = config.write_config(tmp_path, {"cell": {"name": "c7", "parts_per_run": 6},
+                                          "control": {"gain": 0.5, "dead_band_deg": 0.05},
+                                          "watch": {"observer": "polling"}})
+    cfg = config.load_config(tmp_path)
+    assert (cfg.name, cfg.parts_per_run) == ("c7", 6)
+    assert cfg.control == {"gain": 0.5, "dead_band_deg": 0.05, "max_deviation_deg": 10.0,
+                           "outlier_deg": 1.0}
+    assert cfg.watch["observer"] == "polling"
+    assert cfg.watch["ignore_patterns"] == ["*.tmp", "*.part", ".*", "*~"]
+    assert "# Run-by-run control law" in path.read_text()
+    path.write_text(path.read_text().replace("gain = 0.5", "gian = 0.5"))
+    with pytest.raises(UserError, match="unknown key control.gian"):
+        config.load_config(tmp_path)
+    path.write_text('[control]\ngain = 1.5\n')
+    with pytest.raises(UserError, match="gain must be in"):
+        config.load_config(tmp_path)
+    path.write_text('[watch]\nobserver = "fsevents"\n')
+    with pytest.raises(UserError, match="observer"):
+        config.load_config(tmp_path)
+    with pytest.raises(UserError, match="no cell folder"):
+        config.load_config(tmp_path / "nowhere")
+
+
+# -------------------------------------------------------------------------------- control
+def test_control_law_is_eq1_with_gain_and_dead_band():
+    target = np.array([60.0, 60.0, 45.0])
+    dev = np.array([-0.7, 0.02, 0.3])
+    np.testing.assert_allclose(control.next_targets(target, dev), [60.7, 59.98, 44.7])
+    np.testing.assert_allclose(control.next_targets(target, dev, gain=0.5), [60.35, 59.99, 44.85])
+    np.testing.assert_allclose(control.next_targets(target, dev, dead_band_deg=0.05),
+                               [60.7, 60.0, 44.7])
+
+
+def _linear_inverse(springback_fraction: float, low: float = 5.0, high: float = 90.0):
+    """u - f u = target  ->  u = target / (1 - f): an invertible law with a validity range."""
+    def inverse(target):
+        u = np.asarray(target, float) / (1 - springback_fraction)
+        inside = (u >= low) & (u <= high)
+        return u, np.zeros_like(u), inside, [None if i else "bend_deg above 90" for i in inside]
+    return inverse
+
+
+def test_control_step_holds_bends_outside_validity():
+    inv = _linear_inverse(0.02)
+    first = control.first_step(np.array([60.0, 88.5]), inv)
+    np.testing.assert_allclose(first.bend_deg, [60 / 0.98, 88.5])  # 90.31 is outside: reference
+    assert first.inside.tolist() == [True, False] and "run 0 uses" in first.alarms[0]
+    step = control.control_step(np.array([60.0, 80.0]), np.array([61.2, 81.6]),
+                                np.array([-0.5, -9.0]), inv)
+    np.testing.assert_allclose(step.bend_deg, [60.5 / 0.98, 81.6])
+    np.testing.assert_allclose(step.target_deg, [60.5, 80.0])  # no wind-up of the held bend
+    assert step.inside.tolist() == [True, False]
+    assert len(step.alarms) == 1 and "bend 1" in step.alarms[0]
+    inside_band = control.control_step(np.array([60.0, 80.0]), np.array([61.2, 81.6]),
+                                       np.array([0.01, -0.02]), inv, dead_band_deg=0.05)
+    np.testing.assert_array_equal(inside_band.bend_deg, [61.2, 81.6])
+
+
+# ------------------------------------------------------------------------------- matching
+def test_match_either_direction_and_other_parts():
+    from geometry import synth
+
+    d = design_dict(SPATIAL)
+    measured = [dict(e) for e in d["elements"]]
+    angles = [61.0, 74.0, 45.5, 29.0]
+    k = 0
+    for e in measured:
+        if e["kind"] == "B":
+            e["angle_deg"] = angles[k]
+            k += 1
+    fwd = matching.match_design(measured, d["elements"])
+    rev = matching.match_design(synth.reverse_elements(measured), d["elements"])
+    for m, direction in ((fwd, "forward"), (rev, "reverse")):
+        assert m.direction == direction
+        np.testing.assert_allclose(m.measured_deg, angles)
+        np.testing.assert_allclose(m.deviation_deg, np.array(angles) - [60, 75, 45, 30])
+        np.testing.assert_allclose(m.rotation_deg, [0, 90, -90, 90])
+    paper = design_dict(PAPER)
+    with pytest.raises(matching.MatchError, match="another part"):
+        matching.match_design(measured, paper["elements"])
+    swapped = [dict(e) for e in measured]
+    swapped[1]["axis"] = "w"
+    with pytest.raises(matching.MatchError, match="bend 0 axis w"):
+        matching.match_design(swapped, d["elements"])
+
+
+def test_outlier_parts_vs_median():
+    dev = np.array([[-0.6, -0.7], [-0.65, -0.72], [-0.62, -0.69], [-0.6, 1.9]])
+    mean, out = matching.run_deviation(dev, outlier_deg=1.0)
+    assert out.tolist() == [False, False, False, True]
+    np.testing.assert_allclose(mean, dev[:3].mean(axis=0))
+    assert not matching.outlier_parts(dev[[0, 3]], 1.0).any()  # two parts: no median to trust
+
+
+# -------------------------------------------------------------------------------- journal
+def test_journal_transaction_is_all_or_nothing(tmp_path):
+    j = Journal(tmp_path / "j.sqlite")
+    with pytest.raises(RuntimeError):
+        with j.transaction():
+            j.add_scan(name="a.stl", sha256="0" * 64, status="accepted", run=0)
+            raise RuntimeError("crash between the scan and its program")
+    assert j.scans() == []
+    with j.transaction():
+        j.add_scan(name="a.stl", sha256="0" * 64, status="accepted", run=0, features={"x": 1})
+        j.add_run(1, state={"target_deg": [60.0]}, program={"run": 1}, created_at="t")
+    j.close()
+    j = Journal(tmp_path / "j.sqlite")
+    assert [r["name"] for r in j.scans()] == ["a.stl"] and j.latest_run()["run"] == 1
+    assert j.first_by_sha("0" * 64)["status"] == "accepted"
+    j.close()
+
+
+# ------------------------------------------------------------------------------- programs
+def _doc(run: int = 1) -> dict:
+    design = load_design(PAPER)
+    n = len(design.bends)
+    return program.build_program(
+        cell="c", design=design, run=run, created="2026-12-13T16:00:00.000Z",
+        wire=design.wire, material=design.material, bend_deg=np.full(n, 61.1),
+        target_deg=np.full(n, 60.7), residual_deg=np.full(n, 1e-4), inside=np.ones(n, bool),
+        measured_deg=np.full(n, 59.3), deviation_deg=np.full(n, -0.7),
+        scans=[{"name": "a.stl", "sha256": "a" * 64, "left_out": False}])
+
+
+def test_program_document_validates_and_has_the_operations():
+    doc = _doc()
+    program.validate_program(doc)
+    assert [op["feed_mm"] for op in doc["operations"]] == [60.0, 25.0, 25.0]
+    assert doc["operations"][0] == {"feed_mm": 60.0, "rotation_deg": 0.0, "axis": "h",
+                                    "die_radius_mm": 4.0, "bend_deg": 61.1}
+    assert doc["control"][0]["deviation_deg"] == -0.7 and doc["tail_feed_mm"] == 60.0
+    import jsonschema
+
+    bad = json.loads(json.dumps(doc))
+    bad["operations"][0]["bend_deg"] = "61"
+    with pytest.raises(jsonschema.ValidationError):
+        program.validate_program(bad)
+
+
+def test_atomic_write_readers_never_see_a_part(tmp_path):
+    """A reader polling next.json while it is rewritten sees only complete documents."""
+    docs = [program.program_text(_doc(run)) for run in range(1, 4)]
+    docs = [d + " " * (20000 * i) for i, d in enumerate(docs)]  # different sizes
+    target = tmp_path / "next.json"
+    program.atomic_write_text(target, docs[0])
+    seen, stop = [], threading.Event()
+
+    def reader():
+        while not stop.is_set():
+            seen.append(target.read_text())
+
+    t = threading.Thread(target=reader)
+    t.start()
+    for i in range(150):
+        program.atomic_write_text(target, docs[i % 3])
+    stop.set()
+    t.join()
+    assert len(seen) > 10 and set(seen) <= set(docs)
+    assert [p.name for p in tmp_path.iterdir()] == ["next.json"]  # no temporary file left
+    written = program.write_program(tmp_path, _doc(5))
+    assert written.name == "run-000005.json"
+    assert json.loads((tmp_path / "next.json").read_text())["run"] == 5
+    before = written.stat().st_ino  # same content: not rewritten (restart recovery is a no-op)
+    program.write_program(tmp_path, _doc(5))
+    assert written.stat().st_ino == before
+    program.write_program(tmp_path, _doc(6) | {"run": 5})
+    assert written.stat().st_ino != before  # other content: replaced by a rename
