@@ -775,3 +775,36 @@ def reverse_elements(elements: Sequence[dict[str, Any]]) -> list[dict[str, Any]]
     for k, i in enumerate(bend_ids):
         els[i]["rotation_deg"] = rots[k + 1] if k + 1 < len(bend_ids) else 0.0
     return els[::-1]
+
+
+# ------------------------------------------------------------------------------ truth comparison
+def polyline_distance_mm(points: np.ndarray, polyline: np.ndarray) -> np.ndarray:
+    """Distance (mm) of each point (m, 3) to a polyline (n, 3) -> (m,) float.
+
+    Exact point-to-segment distance over the segments beside the nearest polyline vertex (the
+    polyline must be sampled finer than its curvature radius, as :func:`centerline` is).
+    """
+    from scipy.spatial import cKDTree
+
+    pts = np.asarray(points, float).reshape(-1, 3)
+    line = np.asarray(polyline, float).reshape(-1, 3)
+    _, k = cKDTree(line).query(pts)
+    best = np.linalg.norm(pts - line[k], axis=1)
+    for lo in (k - 1, k):                          # the segment before and after the vertex
+        lo = np.clip(lo, 0, len(line) - 2)
+        a, b = line[lo], line[lo + 1]
+        ab = b - a
+        u = np.clip(np.einsum("ij,ij->i", pts - a, ab) / np.einsum("ij,ij->i", ab, ab), 0, 1)
+        best = np.minimum(best, np.linalg.norm(pts - (a + u[:, None] * ab), axis=1))
+    return best
+
+
+def centerline_rms_mm(points_mm: np.ndarray, elements: Sequence[dict[str, Any]],
+                      wire_mm: dict[str, Any], pose: np.ndarray | None = None) -> float:
+    """RMS distance (mm) of a measured centerline (m, 3), in scan coordinates, to the ideal one
+    of the design moved by ``pose`` (4, 4) (the :class:`ScanResult` pose; None = identity)."""
+    line = centerline(elements, wire_mm, step_mm=0.05).points_mm
+    if pose is not None:
+        pose = np.asarray(pose, float)
+        line = line @ pose[:3, :3].T + pose[:3, 3]
+    return float(np.sqrt(np.mean(polyline_distance_mm(points_mm, line) ** 2)))

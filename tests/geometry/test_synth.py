@@ -500,3 +500,17 @@ def test_write_scan_takes_the_last_known_suffix(tmp_path):
     assert synth.to_bytes(r, "stl") == path.read_bytes()
     with pytest.raises(ValueError, match="no scan format"):
         synth.write_scan(r, tmp_path / "part.tmp")
+
+
+def test_centerline_rms_against_the_truth_in_scan_coordinates():
+    r = synth.scan(synth.sweep_mesh(SPATIAL, WIRE_MM, step_mm=0.5), seed=3, point_cloud=True,
+                   n_points=1000)
+    cl = synth.centerline(SPATIAL, WIRE_MM, step_mm=0.7)
+    moved = cl.points_mm @ r.pose[:3, :3].T + r.pose[:3, 3]
+    assert synth.centerline_rms_mm(moved, SPATIAL, WIRE_MM, r.pose) < 1e-3
+    # a known offset: every point 0.02 mm off along a_h (normal to the tangent)
+    off = moved + 0.02 * cl.frames[:, 2] @ r.pose[:3, :3].T
+    assert synth.centerline_rms_mm(off, SPATIAL, WIRE_MM, r.pose) == pytest.approx(0.02, abs=2e-4)
+    d = synth.polyline_distance_mm(np.array([[0.5, 3.0, 4.0], [-2.0, 0.0, 0.0]]),
+                                   np.array([[0.0, 0, 0], [1.0, 0, 0], [2.0, 0, 0]]))
+    np.testing.assert_allclose(d, [5.0, 2.0])
