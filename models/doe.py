@@ -85,6 +85,8 @@ def fmu_simulator() -> tuple[Simulator, str, Callable[[], None]]:
     from plant_fmu.driver import Bender
 
     bender = Bender()
+    # the parameters that are not DoE inputs stay at the paper's values (CONTRACTS.md)
+    bender.set_wire(coating_mm=0.1, swift_eps0=0.002, swift_n=0.33)
     return bender.springback_deg, source_hash(), bender.close
 
 
