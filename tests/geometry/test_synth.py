@@ -514,3 +514,35 @@ def test_centerline_rms_against_the_truth_in_scan_coordinates():
     d = synth.polyline_distance_mm(np.array([[0.5, 3.0, 4.0], [-2.0, 0.0, 0.0]]),
                                    np.array([[0.0, 0, 0], [1.0, 0, 0], [2.0, 0, 0]]))
     np.testing.assert_allclose(d, [5.0, 2.0])
+
+
+def _rounded_rect_sdf(u, v, w, h, r):
+    """Closed-form signed distance (mm) to the rounded rectangle w x h, corner radius r."""
+    qx, qy = np.abs(u) - (w / 2 - r), np.abs(v) - (h / 2 - r)
+    outside = np.hypot(np.maximum(qx, 0), np.maximum(qy, 0))
+    return outside + np.minimum(np.maximum(qx, qy), 0) - r
+
+
+@pytest.mark.parametrize("elements", [SPATIAL, TWISTED])
+def test_every_side_vertex_lies_on_the_ideal_rounded_rectangle(elements):
+    from scipy.spatial import cKDTree
+
+    mesh = synth.sweep_mesh(elements, WIRE_MM, equal_area_corners=False)
+    lab = mesh.metadata["synth"]["face_label"]
+    v = mesh.vertices[np.unique(mesh.faces[lab == 0])]
+    fine = synth.centerline(elements, WIRE_MM, step_mm=0.01)
+    _, k = cKDTree(fine.points_mm).query(v)
+    rel = v - fine.points_mm[k]
+    f = fine.frames[k]
+    along = np.einsum("ij,ij->i", rel, f[:, 0])
+    assert np.abs(along).max() < 0.006                       # the vertex's own section plane
+    # the fine samples' frames are 0.01 mm apart: carry the twist to the vertex's own plane
+    tw = fine.twist_per_mm          # a sample's rate is that of the element it ends
+    rate = np.where(along > 0, tw[np.minimum(k + 1, len(tw) - 1)], tw[k])
+    psi = np.radians(along * rate)
+    a_w = np.cos(psi)[:, None] * f[:, 1] + np.sin(psi)[:, None] * f[:, 2]
+    a_h = np.cos(psi)[:, None] * f[:, 2] - np.sin(psi)[:, None] * f[:, 1]
+    u, w_ = np.einsum("ij,ij->i", rel, a_w), np.einsum("ij,ij->i", rel, a_h)
+    sdf = _rounded_rect_sdf(u, w_, WIRE_MM["width_mm"], WIRE_MM["height_mm"],
+                            WIRE_MM["edge_radius_mm"])
+    assert np.abs(sdf).max() < 2e-4
