@@ -1,0 +1,143 @@
+"""The geometry model's pipeline: scan -> centerline -> segments -> design elements.
+
+``analyze_file(path)``, ``analyze_mesh(mesh)`` and ``analyze_points(points)`` return an
+:class:`Analysis`; ``Analysis.to_dict()`` is exactly the ``hairpin-watch analyze --json`` shape:
+``{"file", "seconds", "wire": {...}, "centerline_mm": [[x, y, z], ...], "elements": [...]}`` plus
+``curvature_per_mm`` (one per centerline point), ``stage_seconds``, ``n_points``,
+``section_rms_mm`` and, per bend, ``bend_angle_integral_deg`` and ``arc_length_mm``.
+
+Direction: a scan does not say which end is first. The traversal starts at the end of the
+longer end leg (ties within 0.5 mm: at the end point with the smaller x, then y, then z);
+``reverse=True`` gives the other direction (the element list reversed, same values).
+"""
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from geometry import io
+from geometry.centerline import WireCenterline, centerline_from_points
+from geometry.errors import ScanError
+from geometry.features import elements as extract_elements
+from geometry.segment import regions
+
+MIN_SLENDERNESS = 8.0       # centerline length / section width of a wire
+MAX_SECTION_RMS_MM = 0.08
+
+
+@dataclass
+class Analysis:
+    """Result of one analysis (see module doc). Arrays in mm, scan coordinates."""
+
+    file: str
+    seconds: float
+    wire: dict[str, float]
+    centerline_mm: np.ndarray            # (n, 3)
+    curvature_per_mm: np.ndarray         # (n,)
+    elements: list[dict[str, Any]]
+    stage_seconds: dict[str, float] = field(default_factory=dict)
+    points: np.ndarray | None = None     # (m, 3) surface samples used (for the recording)
+    section_rms_mm: float = float("nan")
+    centerline: WireCenterline | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"file": self.file, "seconds": round(float(self.seconds), 4),
+                "wire": {k: round(float(v), 4) for k, v in self.wire.items()},
+                "centerline_mm": np.round(self.centerline_mm, 4).tolist(),
+                "elements": [_clean(e) for e in self.elements],
+                "curvature_per_mm": np.round(self.curvature_per_mm, 5).tolist(),
+                "stage_seconds": {k: round(v, 4) for k, v in self.stage_seconds.items()},
+                "n_points": 0 if self.points is None else int(len(self.points)),
+                "section_rms_mm": round(float(self.section_rms_mm), 5)}
+
+    @property
+    def bends(self) -> list[dict[str, Any]]:
+        return [e for e in self.elements if e["kind"] == "B"]
+
+
+def _clean(e: dict[str, Any]) -> dict[str, Any]:
+    out = {}
+    for k, v in e.items():
+        out[k] = round(float(v), 5) if isinstance(v, (float, np.floating)) else v
+    return out
+
+
+def _orient(cl: WireCenterline, elems_fwd: list[dict[str, Any]]) -> bool:
+    """True when the canonical direction is the reverse of the centerline's order."""
+    first, last = elems_fwd[0].get("length_mm", 0.0), elems_fwd[-1].get("length_mm", 0.0)
+    if abs(first - last) > 0.5:
+        return last > first
+    a, b = np.round(cl.points_mm[0], 1), np.round(cl.points_mm[-1], 1)
+    return tuple(b) < tuple(a)
+
+
+def _elements_of(cl: WireCenterline) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    regs = regions(cl)
+    return extract_elements(cl, regs)
+
+
+def analyze_points(points: np.ndarray, *, name: str = "points", reverse: bool = False,
+                   _stages: dict[str, float] | None = None, _t0: float | None = None) -> Analysis:
+    """Analyze surface samples (m, 3) mm of one hairpin (mesh vertices or a point cloud)."""
+    t0 = time.perf_counter() if _t0 is None else _t0
+    stages = dict(_stages or {})
+    tic = time.perf_counter()
+    pts = io.check_points(points, name)
+    pts = io.keep_largest_component(pts, name=name)
+    pts = io.point_budget(pts)
+    if len(pts) < io.MIN_POINTS:
+        raise ScanError(f"{name}: too few surface points left after dropping fragments")
+    stages["clean"] = time.perf_counter() - tic
+    tic = time.perf_counter()
+    cl = centerline_from_points(pts, name=name)
+    stages["centerline"] = time.perf_counter() - tic
+    _plausible(cl, name)
+    tic = time.perf_counter()
+    elems, _ = _elements_of(cl)
+    flip = _orient(cl, elems)
+    if flip != reverse:
+        cl = cl.reversed()
+        elems, _ = _elements_of(cl)
+    stages["elements"] = time.perf_counter() - tic
+    wire = {"width_mm": cl.width_mm, "height_mm": cl.height_mm, "edge_radius_mm": cl.edge_radius_mm}
+    return Analysis(file=name, seconds=time.perf_counter() - t0, wire=wire,
+                    centerline_mm=cl.points_mm, curvature_per_mm=np.linalg.norm(cl.curvature, axis=1),
+                    elements=elems, stage_seconds=stages, points=pts,
+                    section_rms_mm=cl.section_rms_mm, centerline=cl)
+
+
+def _plausible(cl: WireCenterline, name: str) -> None:
+    if cl.length_mm < MIN_SLENDERNESS * cl.width_mm:
+        raise ScanError(f"{name}: the part is {cl.length_mm:.1f} mm long for a "
+                        f"{cl.width_mm:.2f} mm section; this is no wire")
+    if not (cl.section_rms_mm < MAX_SECTION_RMS_MM):
+        raise ScanError(f"{name}: the cross-sections fit no rounded rectangle "
+                        f"(rms {cl.section_rms_mm:.3f} mm); this is no rectangular wire")
+    if cl.valid.mean() < 0.6:
+        raise ScanError(f"{name}: only {100 * cl.valid.mean():.0f} % of the sections are usable")
+
+
+def analyze_mesh(mesh: Any, *, name: str = "mesh", reverse: bool = False) -> Analysis:
+    """Analyze a trimesh.Trimesh (or anything with .vertices) of one hairpin, mm."""
+    verts = np.asarray(mesh.vertices, dtype=np.float64)
+    faces = getattr(mesh, "faces", None)
+    if faces is not None and len(faces):
+        used = np.unique(np.asarray(faces).ravel())
+        verts = verts[used[used < len(verts)]]
+    return analyze_points(verts, name=name, reverse=reverse)
+
+
+def analyze_file(path: str | os.PathLike, *, reverse: bool = False) -> Analysis:
+    """Read and analyze a scan file (STL/PLY/OBJ mesh, PLY/PCD/XYZ cloud), mm."""
+    t0 = time.perf_counter()
+    scan = io.load_scan(path)
+    stages = {"load": time.perf_counter() - t0}
+    out = analyze_points(scan.points_mm, name=Path(path).name, reverse=reverse, _stages=stages,
+                         _t0=t0)
+    out.file = str(path)
+    return out

@@ -1,0 +1,232 @@
+"""Scalar features of the design elements (paper 4.3.3).
+
+- Straights: regression lines (centroid, direction) through the interior of each straight, away
+  from the bend transitions (FIT_MARGIN_MM) and from the rebuilt leg ends.
+- Bend angle: the spatial angle between the regression lines of its two bounding straights; the
+  curvature integral (signed, in the bend plane) is kept as a consistency check.
+- Bend radius: the bend's samples projected to the regression plane of the two lines; a fillet
+  (line - circular arc - line, tangent to both lines) is fitted for its one free parameter, the
+  centerline radius. Using the transitions too makes short arcs as well determined as long ones.
+  radius_mm (inner, as scanned) = centerline radius - extent / 2.
+- Straight lengths: between the tangent points of the fillets (and the leg ends).
+- Axis: where the curvature direction lies in the section frame (h: along a_h, w: along a_w).
+- rotation_deg: signed angle about the straight between two bends, from the previous bend's
+  curvature direction at its exit to this bend's at its entry (0 for the first bend).
+- Torsions: a ramp of the section angle inside a straight (:func:`geometry.segment.torsion_ramp`).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+from geometry.centerline import WireCenterline
+from geometry.errors import ScanError
+from geometry.segment import Region, torsion_ramp
+
+FIT_MARGIN_MM = 0.6        # beyond the curvature-threshold edge of a bend
+MIN_LINE_MM = 1.5
+
+
+@dataclass
+class Line:
+    center: np.ndarray     # (3,) mm
+    direction: np.ndarray  # (3,) unit, along the traversal
+    i0: int                # fitted sample range (inclusive)
+    i1: int
+
+
+def fit_line(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares line through (m, 3): centroid and unit direction (oriented first -> last)."""
+    c = p.mean(axis=0)
+    _, _, vt = np.linalg.svd(p - c, full_matrices=False)
+    d = vt[0]
+    return c, (d if np.dot(p[-1] - p[0], d) >= 0 else -d)
+
+
+def straight_lines(cl: WireCenterline, regs: list[Region]) -> list[Line]:
+    """Regression line of every straight region (interior, measured sections only)."""
+    s = cl.arc_mm
+    lines = []
+    for r in regs:
+        if r.kind != "S":
+            continue
+        lo = s[r.i0] + (FIT_MARGIN_MM if r.i0 > 0 else 0.0)
+        hi = s[r.i1] - (FIT_MARGIN_MM if r.i1 < len(s) - 1 else 0.0)
+        sel = np.flatnonzero((s >= lo) & (s <= hi) & cl.valid)
+        if len(sel) < 5 or s[sel[-1]] - s[sel[0]] < MIN_LINE_MM:
+            # a very short straight: take what there is between the bends
+            sel = np.arange(r.i0, r.i1 + 1)
+            sel = sel[cl.valid[sel]] if cl.valid[sel].sum() >= 3 else sel
+            if len(sel) < 2:
+                raise ScanError("a straight between two bends is too short to measure")
+        c, d = fit_line(cl.points_mm[sel])
+        lines.append(Line(c, d, int(sel[0]), int(sel[-1])))
+    return lines
+
+
+def _closest_points(l1: Line, l2: Line) -> tuple[np.ndarray, np.ndarray]:
+    d1, d2 = l1.direction, l2.direction
+    w0 = l1.center - l2.center
+    a, b, c = 1.0, float(d1 @ d2), 1.0
+    d, e = float(d1 @ w0), float(d2 @ w0)
+    den = a * c - b * b
+    if den < 1e-12:
+        return l1.center, l2.center
+    t1 = (b * e - c * d) / den
+    t2 = (a * e - b * d) / den
+    return l1.center + t1 * d1, l2.center + t2 * d2
+
+
+def fillet_radius(pts2: np.ndarray, theta: float) -> float:
+    """Centerline radius of a fillet between the x axis (in) and the line through 0 at angle theta.
+
+    pts2: (m, 2) mm, the bend's points in the plane with the lines' intersection at the origin,
+    the incoming line along -x -> 0, the outgoing along (cos theta, sin theta), theta in (0, pi).
+    """
+    u1 = np.array([1.0, 0.0])
+    u2 = np.array([math.cos(theta), math.sin(theta)])
+    m = (u2 - u1) / np.linalg.norm(u2 - u1)
+    half = 0.5 * theta
+    n2 = np.array([-u2[1], u2[0]])
+
+    def cost(rho: float) -> float:
+        tl = rho * math.tan(half)
+        c = m * rho / math.cos(half)
+        p = pts2
+        before = p[:, 0] <= -tl
+        after = (p @ u2) >= tl
+        d_arc = np.abs(np.linalg.norm(p - c, axis=1) - rho)
+        d1 = np.abs(p[:, 1])
+        d2 = np.abs(p @ n2)
+        d = np.where(before, d1, np.where(after, d2, d_arc))
+        return float(np.sum(np.minimum(d, 0.2) ** 2))
+
+    # coarse grid then a bounded refinement (the cost is smooth near its minimum)
+    grid = np.geomspace(0.3, 200.0, 60)
+    vals = [cost(g) for g in grid]
+    k = int(np.argmin(vals))
+    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
+    res = minimize_scalar(cost, bounds=(lo, hi), method="bounded", options={"xatol": 1e-5})
+    return float(res.x)
+
+
+def elements(cl: WireCenterline, regs: list[Region]) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """Design elements (CONTRACTS.md shape) of a segmented centerline, and per-bend extras."""
+    lines = straight_lines(cl, regs)
+    bends = [r for r in regs if r.kind == "B"]
+    s = cl.arc_mm
+    pts = cl.points_mm
+    W, H = cl.width_mm, cl.height_mm
+    bend_info = []
+    for k, r in enumerate(bends):
+        l1, l2 = lines[k], lines[k + 1]
+        d1, d2 = l1.direction, l2.direction
+        cosang = float(np.clip(d1 @ d2, -1.0, 1.0))
+        theta = math.acos(cosang)
+        p1, p2 = _closest_points(l1, l2)
+        v = 0.5 * (p1 + p2)
+        b = np.cross(d1, d2)
+        b /= np.linalg.norm(b)
+        ey = np.cross(b, d1)
+        sel = np.arange(l1.i1, l2.i0 + 1)
+        sel = sel[cl.valid[sel]]
+        rel = pts[sel] - v
+        pts2 = np.stack([rel @ d1, rel @ ey], axis=1)
+        rho = fillet_radius(pts2, theta)
+        tl = rho * math.tan(0.5 * theta)
+        # curvature direction at the entry (toward the center) and the bend's center
+        n_in = ey
+        center = v - tl * d1 + rho * n_in
+        n_out = np.cross(b, d2)
+        # axis from the section orientation in the bend (samples nearest the arc)
+        dist_c = np.abs(np.linalg.norm(pts[r.i0:r.i1 + 1] - center, axis=1) - rho)
+        ib = np.arange(r.i0, r.i1 + 1)[dist_c < 0.2]
+        if len(ib) == 0:
+            ib = np.arange(r.i0, r.i1 + 1)
+        nrm = center - pts[ib]
+        nrm -= np.sum(nrm * cl.tangents[ib], 1, keepdims=True) * cl.tangents[ib]
+        nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
+        along_w = float(np.mean(np.abs(np.sum(nrm * cl.a_w[ib], 1))))
+        along_h = float(np.mean(np.abs(np.sum(nrm * cl.a_h[ib], 1))))
+        axis = "w" if along_w > along_h else "h"
+        extent = W if axis == "w" else H
+        # curvature integral, signed in the bend plane, between the two fitted lines
+        seg = np.arange(l1.i1, l2.i0 + 1)
+        nu = np.cross(b, cl.tangents[seg])
+        ds = np.gradient(s)[seg]
+        integral = float(np.degrees(np.sum(np.sum(cl.curvature[seg] * nu, 1) * ds)))
+        bend_info.append(dict(theta=theta, rho=rho, tl=tl, v=v, d1=d1, d2=d2, n_in=n_in,
+                              n_out=n_out, axis=axis, extent=extent, integral=integral,
+                              axis_alignment=max(along_w, along_h)))
+    # rotations between consecutive bend planes, about the straight between them
+    for k, bi in enumerate(bend_info):
+        if k == 0:
+            bi["rotation"] = 0.0
+            continue
+        a = bend_info[k - 1]["n_out"]
+        c = bi["n_in"]
+        t = lines[k].direction
+        y = float(np.dot(np.cross(a, c), t))
+        x = float(np.dot(a, c))
+        rot = math.degrees(math.atan2(y, x))
+        bi["rotation"] = 180.0 if rot <= -179.999 else rot
+    # straight lengths between tangent points (and the leg ends)
+    out: list[dict[str, Any]] = []
+    nS = len(lines)
+    for j, line in enumerate(lines):
+        d = line.direction
+        if j == 0:
+            start = float((pts[0] - line.center) @ d)
+        else:
+            bi = bend_info[j - 1]
+            start = float((bi["v"] - line.center) @ d) + bi["tl"]
+        if j == nS - 1:
+            end = float((pts[-1] - line.center) @ d)
+        else:
+            bi = bend_info[j]
+            end = float((bi["v"] - line.center) @ d) - bi["tl"]
+        out.extend(_straight_elements(cl, regs, j, line, start, end))
+        if j < len(bend_info):
+            bi = bend_info[j]
+            out.append({"kind": "B", "angle_deg": math.degrees(bi["theta"]),
+                        "radius_mm": bi["rho"] - 0.5 * bi["extent"],
+                        "centerline_radius_mm": bi["rho"], "axis": bi["axis"],
+                        "rotation_deg": bi["rotation"],
+                        "bend_angle_integral_deg": bi["integral"],
+                        "arc_length_mm": bi["rho"] * bi["theta"]})
+    extras = {"lines": lines, "bends": bend_info}
+    return out, extras
+
+
+def _straight_elements(cl: WireCenterline, regs: list[Region], j: int, line: Line,
+                       start: float, end: float) -> list[dict[str, Any]]:
+    """S (or S, T, S) elements for the straight j between line coordinates start..end (mm)."""
+    length = end - start
+    sreg = [r for r in regs if r.kind == "S"][j]
+    idx = np.arange(sreg.i0, sreg.i1 + 1)
+    idx = idx[cl.valid[idx]]
+    if len(idx) >= 12:
+        d = line.direction
+        ref = np.cross(d, cl.e1[idx[0]] if abs(d @ cl.e1[idx[0]]) < 0.9 else cl.e2[idx[0]])
+        ref /= np.linalg.norm(ref)
+        ref2 = np.cross(d, ref)
+        aw = cl.a_w[idx]
+        phi = np.arctan2(aw @ ref2, aw @ ref)
+        theta_deg = np.degrees(np.unwrap(2.0 * phi) / 2.0)
+        coord = (cl.points_mm[idx] - line.center) @ d
+        ramp = torsion_ramp(coord, theta_deg)
+        if ramp is not None:
+            s0, s1, twist = ramp
+            s0, s1 = max(s0, start), min(s1, end)
+            parts = []
+            if s0 - start > 0.05:
+                parts.append({"kind": "S", "length_mm": s0 - start})
+            parts.append({"kind": "T", "twist_deg": twist, "length_mm": s1 - s0})
+            if end - s1 > 0.05:
+                parts.append({"kind": "S", "length_mm": end - s1})
+            return parts
+    return [{"kind": "S", "length_mm": length}]

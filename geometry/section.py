@@ -1,0 +1,166 @@
+"""The wire's cross-section: rounded-rectangle distance, per-section pose fit, ideal section.
+
+Sections are batches: 2-D points ``uv`` (m, 2) in mm in each section's plane, with ``sec`` (m,)
+int the section each point belongs to, ``n_sec`` sections. A section's pose is its center
+(n_sec, 2) mm and the angle theta (n_sec,) rad of its width axis in the (u, v) basis. The ideal
+section is half width ``hw``, half height ``hh`` and edge radius ``r`` (mm), width >= height.
+
+The pose fit is a robust (Tukey) Gauss-Newton on the signed distance of the points to the
+rounded rectangle, all sections at once; it is unbiased by holes, because a missing part of the
+contour only removes residuals, it does not move a centroid.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def rr_distance(q: np.ndarray, hw: float, hh: float, r: float) -> tuple[np.ndarray, np.ndarray]:
+    """Signed distance (outside > 0) of points q (m, 2) in the rectangle's frame, mm.
+
+    Returns (sd (m,), grad (m, 2)): grad is the unit outward normal of the nearest contour point.
+    """
+    s = np.where(q >= 0.0, 1.0, -1.0)
+    a = np.abs(q)
+    dx = a[:, 0] - (hw - r)
+    dy = a[:, 1] - (hh - r)
+    corner = (dx > 0) & (dy > 0)
+    dn = np.sqrt(np.where(corner, dx * dx + dy * dy, 1.0))
+    xside = ~corner & (dx >= dy)
+    sd = np.where(corner, dn, np.maximum(dx, dy)) - r
+    gx = np.where(corner, dx / dn, xside.astype(float)) * s[:, 0]
+    gy = np.where(corner, dy / dn, (~corner & ~xside).astype(float)) * s[:, 1]
+    return sd, np.stack([gx, gy], axis=1)
+
+
+def _sums(sec: np.ndarray, n_sec: int, w: np.ndarray, cols: list[np.ndarray]) -> list[np.ndarray]:
+    return [np.bincount(sec, weights=w * c, minlength=n_sec) for c in cols]
+
+
+def fit_poses(uv: np.ndarray, sec: np.ndarray, n_sec: int, hw: float, hh: float, r: float,
+              center0: np.ndarray, theta0: np.ndarray, iterations: int = 7,
+              clips_mm: tuple[float, ...] = (0.6, 0.3, 0.15, 0.08, 0.06, 0.06, 0.06)
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Robust pose of the rounded rectangle in every section.
+
+    uv (m, 2) mm, sec (m,) int, center0 (n_sec, 2) mm, theta0 (n_sec,) rad.
+    Returns (center (n_sec, 2) mm, theta (n_sec,) rad, rms_mm (n_sec,) of the inliers,
+    inliers (n_sec,) count; sections without points keep their start and get 0 inliers).
+    """
+    c = np.array(center0, dtype=float, copy=True)
+    th = np.array(theta0, dtype=float, copy=True)
+    for it in range(iterations):
+        clip = clips_mm[min(it, len(clips_mm) - 1)]
+        cs, sn = np.cos(th)[sec], np.sin(th)[sec]
+        d = uv - c[sec]
+        q = np.stack([cs * d[:, 0] + sn * d[:, 1], -sn * d[:, 0] + cs * d[:, 1]], axis=1)
+        res, g = rr_distance(q, hw, hh, r)
+        z = res / clip
+        w = np.where(np.abs(z) < 1.0, (1.0 - z * z) ** 2, 0.0)
+        # d res / d (cu, cv, theta): -R g and g x q (see module doc)
+        j0 = -(cs * g[:, 0] - sn * g[:, 1])
+        j1 = -(sn * g[:, 0] + cs * g[:, 1])
+        j2 = g[:, 0] * q[:, 1] - g[:, 1] * q[:, 0]
+        a00, a01, a02, a11, a12, a22, b0, b1, b2 = _sums(
+            sec, n_sec, w, [j0 * j0, j0 * j1, j0 * j2, j1 * j1, j1 * j2, j2 * j2,
+                            j0 * res, j1 * res, j2 * res])
+        A = np.stack([np.stack([a00, a01, a02], -1), np.stack([a01, a11, a12], -1),
+                      np.stack([a02, a12, a22], -1)], axis=1)
+        A += 1e-9 * np.eye(3)[None]
+        b = np.stack([b0, b1, b2], axis=1)
+        step = -np.linalg.solve(A, b[..., None])[..., 0]
+        # a section with too few inliers is left where it is
+        ok = np.bincount(sec, weights=(w > 0).astype(float), minlength=n_sec) >= 6
+        step[~ok] = 0.0
+        step[:, :2] = np.clip(step[:, :2], -0.5, 0.5)
+        step[:, 2] = np.clip(step[:, 2], -0.3, 0.3)
+        c += step[:, :2]
+        th += step[:, 2]
+    cs, sn = np.cos(th)[sec], np.sin(th)[sec]
+    d = uv - c[sec]
+    q = np.stack([cs * d[:, 0] + sn * d[:, 1], -sn * d[:, 0] + cs * d[:, 1]], axis=1)
+    res, _ = rr_distance(q, hw, hh, r)
+    inl = np.abs(res) < clips_mm[-1]
+    n_in = np.bincount(sec, weights=inl.astype(float), minlength=n_sec)
+    ss = np.bincount(sec, weights=np.where(inl, res * res, 0.0), minlength=n_sec)
+    rms = np.sqrt(ss / np.maximum(n_in, 1.0))
+    return c, th, rms, n_in.astype(int)
+
+
+def box_poses(uv: np.ndarray, sec: np.ndarray, n_sec: int
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Principal-axis bounding box of every section (first guess, before the ideal section).
+
+    Returns (center (n_sec, 2) mm, theta (n_sec,) rad of the major axis, extent (n_sec, 2) mm
+    (major, minor), count (n_sec,) int).
+    """
+    cnt = np.bincount(sec, minlength=n_sec).astype(float)
+    nn = np.maximum(cnt, 1.0)
+    mu = np.stack([np.bincount(sec, weights=uv[:, k], minlength=n_sec) for k in range(2)], 1) / nn[:, None]
+    d = uv - mu[sec]
+    sxx = np.bincount(sec, weights=d[:, 0] ** 2, minlength=n_sec) / nn
+    syy = np.bincount(sec, weights=d[:, 1] ** 2, minlength=n_sec) / nn
+    sxy = np.bincount(sec, weights=d[:, 0] * d[:, 1], minlength=n_sec) / nn
+    th = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
+    cs, sn = np.cos(th)[sec], np.sin(th)[sec]
+    a = cs * d[:, 0] + sn * d[:, 1]
+    b = -sn * d[:, 0] + cs * d[:, 1]
+    amax, amin = _group_extrema(a, sec, n_sec)
+    bmax, bmin = _group_extrema(b, sec, n_sec)
+    mid_a, mid_b = 0.5 * (amax + amin), 0.5 * (bmax + bmin)
+    cs1, sn1 = np.cos(th), np.sin(th)
+    center = mu + np.stack([cs1 * mid_a - sn1 * mid_b, sn1 * mid_a + cs1 * mid_b], axis=1)
+    extent = np.stack([amax - amin, bmax - bmin], axis=1)
+    return center, th, extent, cnt.astype(int)
+
+
+def _group_extrema(x: np.ndarray, sec: np.ndarray, n_sec: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per-group max and min of x (m,) by sec (m,) -> (n_sec,), (n_sec,); empty groups 0."""
+    order = np.argsort(sec, kind="stable")
+    xs, ss = x[order], sec[order]
+    starts = np.flatnonzero(np.r_[True, ss[1:] != ss[:-1]])
+    mx = np.zeros(n_sec)
+    mn = np.zeros(n_sec)
+    if len(xs):
+        mx[ss[starts]] = np.maximum.reduceat(xs, starts)
+        mn[ss[starts]] = np.minimum.reduceat(xs, starts)
+    return mx, mn
+
+
+def fit_ideal_section(q: np.ndarray, hw0: float, hh0: float, r0: float, clip_mm: float = 0.06,
+                      max_points: int = 40_000) -> tuple[float, float, float, float]:
+    """Ideal rounded rectangle for points q (m, 2) already in their sections' rectangle frames.
+
+    Gauss-Newton on (hw, hh, r) with Tukey weights, from the start (hw0, hh0, r0) (percentiles of
+    the section boxes). Returns (hw, hh, r, rms_mm).
+    """
+    if len(q) > max_points:
+        q = q[np.linspace(0, len(q) - 1, max_points).astype(int)]
+    a = np.abs(q)
+    p = np.array([hw0, hh0, min(r0, 0.95 * min(hw0, hh0))], dtype=float)
+    for it in range(12):
+        hw, hh, r = p
+        dx = a[:, 0] - (hw - r)
+        dy = a[:, 1] - (hh - r)
+        corner = (dx > 0) & (dy > 0)
+        dn = np.sqrt(np.where(corner, dx * dx + dy * dy, 1.0))
+        xside = ~corner & (dx >= dy)
+        res = np.where(corner, dn, np.maximum(dx, dy)) - r
+        jhw = np.where(corner, -dx / dn, np.where(xside, -1.0, 0.0))
+        jhh = np.where(corner, -dy / dn, np.where(xside, 0.0, -1.0))
+        jr = np.where(corner, (dx + dy) / dn - 1.0, 0.0)
+        clip = max(clip_mm, 0.5 * 0.5 ** it)
+        z = res / clip
+        w = np.where(np.abs(z) < 1.0, (1.0 - z * z) ** 2, 0.0)
+        J = np.stack([jhw, jhh, jr], axis=1)
+        A = (J * w[:, None]).T @ J + 1e-9 * np.eye(3)
+        step = -np.linalg.solve(A, (J * w[:, None]).T @ res)
+        p = p + np.clip(step, -0.3, 0.3)
+        p[2] = float(np.clip(p[2], 0.0, 0.999 * min(p[0], p[1])))
+    hw, hh, r = p
+    dx = a[:, 0] - (hw - r)
+    dy = a[:, 1] - (hh - r)
+    corner = (dx > 0) & (dy > 0)
+    res = np.where(corner, np.sqrt(np.where(corner, dx * dx + dy * dy, 0.0)), np.maximum(dx, dy)) - r
+    inl = np.abs(res) < clip_mm
+    rms = float(np.sqrt(np.mean(res[inl] ** 2))) if inl.any() else float("inf")
+    return float(hw), float(hh), float(r), rms

@@ -1,0 +1,104 @@
+"""Segmentation of the centerline into straights and bends, and torsions inside straights (4.3.2).
+
+Bends are where the curvature magnitude exceeds a threshold normalized to the global extremum
+(the paper's first filter); regions closer than MERGE_MM are merged (second filter), regions
+whose enclosed turning is below MIN_BEND_DEG are dropped (third filter). A straight between two
+bends may hold a torsion: a ramp of the section angle theta(s), found from its derivative.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.signal import savgol_filter
+
+from geometry.centerline import WireCenterline
+
+KAPPA_FLOOR = 0.015        # 1/mm: below this no bend (rho > 67 mm)
+KAPPA_REL = 0.12           # of the global curvature maximum
+MERGE_MM = 0.6
+MIN_BEND_DEG = 1.5
+MIN_TWIST_DEG = 3.0
+TWIST_RATE_MIN = 0.5       # deg/mm
+
+
+@dataclass
+class Region:
+    kind: str      # "S" or "B"
+    i0: int        # first sample index (inclusive)
+    i1: int        # last sample index (inclusive)
+
+
+def bend_regions(cl: WireCenterline) -> list[tuple[int, int]]:
+    """Index ranges [(i0, i1)] of the bends along the centerline, in order."""
+    kap = np.linalg.norm(cl.curvature, axis=1)
+    inner = kap[cl.valid] if cl.valid.any() else kap
+    thr = max(KAPPA_FLOOR, KAPPA_REL * float(np.percentile(inner, 99.5)))
+    on = kap > thr
+    on[~cl.valid] = False
+    edges = np.diff(np.r_[0, on.astype(int), 0])
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
+    regions: list[list[int]] = []
+    for a, b in zip(starts, ends):
+        if regions and cl.arc_mm[a] - cl.arc_mm[regions[-1][1]] < MERGE_MM:
+            regions[-1][1] = b
+        else:
+            regions.append([a, b])
+    ds = np.gradient(cl.arc_mm)
+    out = []
+    for a, b in regions:
+        turn_deg = np.degrees(np.sum(kap[a:b + 1] * ds[a:b + 1]))
+        if turn_deg >= MIN_BEND_DEG:
+            out.append((int(a), int(b)))
+    return out
+
+
+def regions(cl: WireCenterline) -> list[Region]:
+    """Alternating S and B regions covering the centerline, starting and ending with S."""
+    bends = bend_regions(cl)
+    out: list[Region] = []
+    prev = 0
+    for a, b in bends:
+        out.append(Region("S", prev, a - 1))
+        out.append(Region("B", a, b))
+        prev = b + 1
+    out.append(Region("S", prev, len(cl.arc_mm) - 1))
+    return out
+
+
+def torsion_ramp(s_mm: np.ndarray, theta_deg: np.ndarray) -> tuple[float, float, float] | None:
+    """A torsion inside a straight: theta (deg) over s (mm), both (m,), uniformly spaced.
+
+    Returns (s_start_mm, s_end_mm, twist_deg) of the linear ramp between two constant levels,
+    or None when the section does not turn. Breakpoints are where the ramp's line meets the
+    levels (the levels are the straight's ends when the ramp touches them).
+    """
+    m = len(s_mm)
+    if m < 12:
+        return None
+    spacing = float(np.median(np.diff(s_mm)))
+    win = max(int(round(1.0 / spacing)) * 2 + 1, 5)
+    win = min(win, (m // 2) * 2 - 1)
+    rate = savgol_filter(theta_deg, win, 2, deriv=1, delta=spacing)
+    total = float(np.median(theta_deg[-max(m // 10, 3):]) - np.median(theta_deg[:max(m // 10, 3)]))
+    peak = float(np.max(np.abs(rate)))
+    if abs(total) < MIN_TWIST_DEG or peak < TWIST_RATE_MIN:
+        return None
+    on = np.abs(rate) > 0.5 * peak
+    idx = np.flatnonzero(on)
+    a, b = idx[0], idx[-1]
+    core = slice(a + (b - a) // 8, b - (b - a) // 8 + 1)
+    if core.stop - core.start < 3:
+        return None
+    k, c = np.polyfit(s_mm[core], theta_deg[core], 1)
+    margin = int(round(0.6 / spacing))
+    lo = theta_deg[: max(a - margin, 0)]
+    hi = theta_deg[b + margin + 1:]
+    s0 = s_mm[0] if len(lo) < 3 else (float(np.median(lo)) - c) / k
+    s1 = s_mm[-1] if len(hi) < 3 else (float(np.median(hi)) - c) / k
+    if s1 < s0:
+        s0, s1 = s1, s0
+    s0, s1 = max(s0, s_mm[0]), min(s1, s_mm[-1])
+    th0 = float(np.median(lo)) if len(lo) >= 3 else c + k * s0
+    th1 = float(np.median(hi)) if len(hi) >= 3 else c + k * s1
+    return float(s0), float(s1), th1 - th0
