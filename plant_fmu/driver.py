@@ -49,7 +49,7 @@ MACHINE_KEYS = (
 REAL_PARAMETERS = tuple(WIRE_KEYS.values()) + MACHINE_KEYS + ("part_scatter",)
 INPUTS = ("feed_mm", "rotation_deg", "bend_deg", "die_radius_mm")
 OUTPUTS = ("final_angle_deg", "springback_deg", "final_radius_mm", "cycle_time_s",
-           "peak_moment_nm", "loaded_angle_deg")
+           "peak_moment_nm", "loaded_angle_deg", "part_youngs_modulus_gpa", "part_swift_k_mpa")
 #: metamodel input order (CONTRACTS.md)
 DOE_COLUMNS = ("width_mm", "height_mm", "edge_radius_mm", "die_radius_mm", "bend_deg",
                "youngs_modulus_gpa", "swift_k_mpa")
@@ -177,7 +177,8 @@ class Bender:
         rotation_deg, axis "h"/"w", die_radius_mm, bend_deg). Returns per operation a dict with
         final_angle_deg, springback_deg (commanded - final), final_radius_mm (centerline, inf if
         the arc sprang back completely), cycle_time_s, moment_nm (fully developed bending
-        moment) and loaded_angle_deg (arc wrapped under load)."""
+        moment), loaded_angle_deg (arc wrapped under load) and the part's E and K after scatter
+        (part_youngs_modulus_gpa, part_swift_k_mpa)."""
         ops = [self._operation(op, i) for i, op in enumerate(operations)]
         if isinstance(part_index, bool) or not isinstance(part_index, (int, np.integer)) \
                 or part_index < 0:
@@ -275,10 +276,11 @@ class Bender:
         except Exception as exc:
             raise self._fail("bending operation", exc) from None
         self._time_s = t
-        final_angle, springback, radius, cycle, moment, loaded = values
+        final_angle, springback, radius, cycle, moment, loaded, part_e, part_k = values
         return {"bend_deg": bend_deg, "final_angle_deg": final_angle, "springback_deg": springback,
                 "final_radius_mm": radius, "cycle_time_s": cycle, "moment_nm": moment,
-                "loaded_angle_deg": loaded}
+                "loaded_angle_deg": loaded, "part_youngs_modulus_gpa": part_e,
+                "part_swift_k_mpa": part_k}
 
     # ------------------------------------------------------------------ life cycle
 
