@@ -420,9 +420,9 @@ def test_target_triangles(spatial_mesh):
     assert r.mesh.volume == pytest.approx(spatial_mesh.volume, rel=1e-4)
     # a foreign mesh (no synth metadata) is refined by conforming bisection: still closed
     plain = trimesh.Trimesh(spatial_mesh.vertices, spatial_mesh.faces, process=False)
-    r = synth.scan(plain, seed=9, target_triangles=300_000, holes=0, sigma_mm=0.0,
+    r = synth.scan(plain, seed=9, target_triangles=200_000, holes=0, sigma_mm=0.0,
                    random_pose=False)
-    assert abs(len(r.mesh.faces) - 300_000) <= 2
+    assert abs(len(r.mesh.faces) - 200_000) <= 2
     assert r.mesh.is_watertight and r.mesh.is_winding_consistent
     assert r.mesh.volume == pytest.approx(spatial_mesh.volume, rel=1e-9)
 
