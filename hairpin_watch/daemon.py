@@ -154,7 +154,8 @@ class Daemon:
         if self.started:
             return self
         runs = self.journal.runs()
-        if not runs:
+        fresh = not runs
+        if fresh:
             stray = [p.name for p in self.params.iterdir() if not p.name.startswith(".")]
             if stray:
                 raise UserError(f"{self.params} holds programs the journal does not know "
@@ -170,7 +171,8 @@ class Daemon:
         counts = self.journal.counts()
         self._event("INFO", f"started on {self.cell_dir} (part {self.design.name}, latest run "
                     f"{latest['run']}, journal {counts or 'empty'})", run=latest["run"])
-        self.recorder.program(json.loads(latest["program"]))
+        if not fresh:  # a restart: show the program in force in this recording too
+            self.recorder.program(json.loads(latest["program"]))
         self.recorder.flush()
         return self
 

@@ -1,0 +1,216 @@
+"""Helpers for the daemon tests: cell folders, real synthetic scans, a daemon in a subprocess."""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[2]
+DESIGNS = REPO / "samples" / "designs"
+PAPER = DESIGNS / "paper_3x60.json"
+SPATIAL = DESIGNS / "spatial_4bend.json"
+PY = sys.executable
+
+
+def seams() -> dict[str, Any]:
+    """Keyword arguments for Daemon(...): the real geometry model and metamodel."""
+    if os.environ.get("DEV_TRUTH"):  # DEV ONLY, removed before the final commit
+        sys.path.insert(0, "/tmp/dev")
+        import devseams
+
+        return {"measure": devseams.measure, "metamodel": devseams.DevMetamodel()}
+    return {}
+
+
+def seams_code() -> str:
+    """Python source that builds the same keyword arguments in a subprocess."""
+    if os.environ.get("DEV_TRUTH"):
+        return ("sys.path.insert(0, '/tmp/dev'); import devseams; "
+                "kw = {'measure': devseams.measure, 'metamodel': devseams.DevMetamodel()}")
+    return "kw = {}"
+
+
+def make_cell(root: Path, design: Path = PAPER, *, parts_per_run: int = 1, observer: str = "native",
+              name: str = "cell-t", **sections: dict[str, Any]) -> Path:
+    from hairpin_watch.commands.init import create_cell
+
+    cell = root / name
+    overrides = {"recording": {"mesh_cell_mm": 1.0}}
+    overrides.update(sections)
+    create_cell(cell, design, parts_per_run=parts_per_run, name=name, observer=observer,
+                overrides=overrides)
+    return cell
+
+
+def design_dict(design: Path = PAPER) -> dict[str, Any]:
+    return json.loads(design.read_text())
+
+
+def with_angles(elements: list[dict[str, Any]], angles_deg) -> list[dict[str, Any]]:
+    """The design's elements with the bend angles replaced (a part as bent)."""
+    out, k = [], 0
+    for e in elements:
+        e = dict(e)
+        if e["kind"] == "B":
+            e["angle_deg"] = float(angles_deg[k])
+            k += 1
+        out.append(e)
+    return out
+
+
+def write_part(path: Path, angles_deg, *, design: Path = PAPER, seed: int = 0,
+               triangles: int | None = 20_000, reverse: bool = False) -> str:
+    """Write a scan of the design bent to ``angles_deg``; returns its sha256."""
+    from geometry import synth
+
+    d = design_dict(design)
+    elements = with_angles(d["elements"], angles_deg)
+    wire_mm = synth.scanned_wire(d["wire"])
+    mesh = synth.sweep_mesh(elements, wire_mm, target_triangles=triangles)
+    result = synth.scan(mesh, seed=seed)
+    tmp = path.with_name(f".{path.name}.tmp")
+    synth.write_scan(result, tmp)
+    os.replace(tmp, path)
+    sha = hashlib.sha256(path.read_bytes()).hexdigest()
+    _register(sha, synth.reverse_elements(elements) if reverse else elements)
+    return sha
+
+
+def _register(sha: str, elements) -> None:
+    reg = os.environ.get("DEV_TRUTH")
+    if reg:  # development stand-in only
+        sys.path.insert(0, "/tmp/dev")
+        import devseams
+
+        devseams.register(sha, elements)
+
+
+def wait_for(predicate, timeout_s: float = 30.0, step_s: float = 0.05):
+    """Poll until predicate() is truthy; returns its value (AssertionError on timeout)."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(step_s)
+    raise AssertionError(f"timed out after {timeout_s} s waiting for {predicate}")
+
+
+def journal_rows(cell: Path) -> list[dict[str, Any]]:
+    import sqlite3
+
+    db = sqlite3.connect(f"file:{cell / 'journal.sqlite'}?mode=ro", uri=True)
+    db.row_factory = sqlite3.Row
+    try:
+        return [dict(r) for r in db.execute("SELECT * FROM scans ORDER BY id")]
+    except sqlite3.OperationalError:
+        return []
+    finally:
+        db.close()
+
+
+def programs(cell: Path) -> dict[int, dict[str, Any]]:
+    out = {}
+    for p in sorted((cell / "params").glob("run-*.json")):
+        doc = json.loads(p.read_text())
+        out[doc["run"]] = doc
+    return out
+
+
+def comparable(doc: dict[str, Any]) -> dict[str, Any]:
+    """A program without its creation time (for comparing runs of the daemon)."""
+    return {k: v for k, v in doc.items() if k != "created"}
+
+
+def start_daemon(cell: Path, log: Path) -> subprocess.Popen:
+    """The daemon's run() in a subprocess (SIGTERM/SIGKILL-able)."""
+    code = (f"import sys\n{seams_code()}\nfrom hairpin_watch.daemon import Daemon\n"
+            f"sys.exit(Daemon({str(cell)!r}, **kw).run())\n")
+    env = dict(os.environ)
+    return subprocess.Popen([PY, "-c", code], stdout=open(log, "wb"), stderr=subprocess.STDOUT,
+                            env=env, cwd=str(REPO))
+
+
+def wait_started(cell: Path, timeout_s: float = 60.0) -> None:
+    """Until the daemon's log says it watches (backlog starts after that)."""
+    wait_for(lambda: (cell / "hairpin-watch.log").exists()
+             and "watching" in (cell / "hairpin-watch.log").read_text(), timeout_s)
+
+
+class Running:
+    """``with Running(cell) as d:`` Daemon.run() with its real observer in a thread."""
+
+    def __init__(self, cell: Path):
+        self.cell = cell
+        self.error: BaseException | None = None
+
+    def __enter__(self):
+        import threading
+
+        from hairpin_watch.daemon import Daemon
+
+        ready = threading.Event()
+        box: dict[str, Any] = {}
+
+        def target():
+            try:  # the daemon (and its SQLite connection) lives in this thread
+                box["d"] = Daemon(self.cell, log_to_stderr=False, **seams())
+                box["d"].run(install_signals=False, on_ready=ready.set)
+            except BaseException as exc:  # noqa: BLE001 - reported in __exit__
+                self.error = exc
+                ready.set()
+
+        self.thread = threading.Thread(target=target, daemon=True)
+        self.thread.start()
+        assert ready.wait(120), "daemon did not start"
+        if self.error:
+            raise self.error
+        self.daemon = box["d"]
+        return self.daemon
+
+    def __exit__(self, *exc):
+        self.daemon.stop()
+        self.thread.join(60)
+        assert not self.thread.is_alive(), "daemon did not stop"
+        if self.error:
+            raise self.error
+
+
+def read_series(rrd_paths) -> dict[str, list[tuple[int, float]]]:
+    """Scalar series of recordings: entity path -> [(run, value)], via rerun.chunk."""
+    from rerun.chunk import RrdReader
+
+    out: dict[str, list[tuple[int, float]]] = {}
+    for path in rrd_paths:
+        store = RrdReader(str(path)).stream().collect()
+        for chunk in store.stream().filter(content="/metrics/**").to_chunks():
+            rb = chunk.to_record_batch()
+            if "Scalars:scalars" not in rb.schema.names:
+                continue
+            runs = rb.column("run").to_pylist()
+            values = rb.column("Scalars:scalars").to_pylist()
+            out.setdefault(str(chunk.entity_path), []).extend(
+                (int(r), float(v[0])) for r, v in zip(runs, values) if v)
+    return {k: sorted(v) for k, v in out.items()}
+
+
+def read_texts(rrd_paths, content: str = "/log") -> list[str]:
+    from rerun.chunk import RrdReader
+
+    texts: list[str] = []
+    for path in rrd_paths:
+        store = RrdReader(str(path)).stream().collect()
+        for chunk in store.stream().filter(content=content).to_chunks():
+            rb = chunk.to_record_batch()
+            for name in rb.schema.names:
+                if name.endswith(":text"):
+                    texts.extend(str(t[0]) if isinstance(t, list) else str(t)
+                                 for t in rb.column(name).to_pylist() if t)
+    return texts

@@ -1,0 +1,197 @@
+"""The daemon as a library (Daemon.process_file, no observer): programs, rejects, duplicates,
+runs of several parts, restarts. Real scans (geometry.synth), real geometry model, real metamodel,
+real SQLite."""
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from hairpin_watch.daemon import Daemon
+from hairpin_watch.program import validate_program
+
+from hwkit import PAPER, SPATIAL, comparable, design_dict, journal_rows, make_cell, programs, \
+    seams, write_part
+
+ANGLE_TOL_DEG = 0.2   # geometry model vs the true bend angle of a synthetic scan
+
+
+def expected_bend_deg(target_deg, design=PAPER):
+    """The metamodel inverse at the targets, spec built here from the design file."""
+    kw = seams()
+    model = kw.get("metamodel")
+    if model is None:
+        from models.runtime import Metamodel
+
+        model = Metamodel.load()
+    d = design_dict(design)
+    w = d["wire"]
+    m = d["material"]
+    spec = []
+    for e in d["elements"]:
+        if e["kind"] == "B":
+            width, height = (w["height_mm"], w["width_mm"]) if e["axis"] == "w" else \
+                (w["width_mm"], w["height_mm"])
+            spec.append([width, height, w["edge_radius_mm"], e["radius_mm"],
+                         m["youngs_modulus_gpa"], m["swift_k_mpa"]])
+    return np.asarray(model.inverse(np.asarray(target_deg, float), np.array(spec)).bend_deg)
+
+
+def test_run0_then_a_good_scan_gives_the_next_program(tmp_path):
+    cell = make_cell(tmp_path)
+    with Daemon(cell, log_to_stderr=False, **seams()) as d:
+        run0 = json.loads((cell / "params" / "next.json").read_text())
+        assert run0["run"] == 0 and run0["scans"] == []
+        validate_program(run0)
+        np.testing.assert_allclose([op["bend_deg"] for op in run0["operations"]],
+                                   expected_bend_deg([60, 60, 60]), atol=1e-6)
+        true_deg = np.array([59.3, 59.2, 59.4])
+        scan = cell / "inbox" / "part-0001.stl"
+        sha = write_part(scan, true_deg, seed=1)
+        out = d.process_file(scan)
+    assert (out.status, out.run, out.program_run) == ("accepted", 0, 1)
+    doc = json.loads((cell / "params" / "next.json").read_text())
+    assert doc == json.loads((cell / "params" / "run-000001.json").read_text())
+    validate_program(doc)
+    assert doc["run"] == 1 and doc["scans"] == [{"name": "part-0001.stl", "sha256": sha,
+                                                 "left_out": False}]
+    measured = np.array([c["measured_deg"] for c in doc["control"]])
+    np.testing.assert_allclose(measured, true_deg, atol=ANGLE_TOL_DEG)
+    dev = np.array([c["deviation_deg"] for c in doc["control"]])
+    np.testing.assert_allclose(dev, measured - 60.0, atol=1e-6)
+    target = np.array([c["target_deg"] for c in doc["control"]])
+    np.testing.assert_allclose(target, 60.0 - dev, atol=1e-6)
+    np.testing.assert_allclose([op["bend_deg"] for op in doc["operations"]],
+                               expected_bend_deg(target), atol=1e-5)
+    assert [op["feed_mm"] for op in doc["operations"]] == [60.0, 25.0, 25.0]
+    assert not any((cell / "inbox").iterdir()) and (cell / "archive" / "part-0001.stl").is_file()
+    rows = journal_rows(cell)
+    assert [(r["name"], r["sha256"], r["status"], r["run"]) for r in rows] == \
+        [("part-0001.stl", sha, "accepted", 0)]
+    assert json.loads(rows[0]["features"])["measured_deg"] == pytest.approx(measured.tolist(),
+                                                                            abs=1e-6)
+    log = (cell / "hairpin-watch.log").read_text()
+    assert "run 0 issued" in log and "accepted part-0001.stl" in log and "run 1 issued" in log
+
+
+def _bad_files(cell, good_bytes: bytes, other_sha_path):
+    inbox = cell / "inbox"
+    (inbox / "empty.stl").write_bytes(b"")
+    (inbox / "notes.txt").write_text("operator notes, not a scan\n")
+    (inbox / "truncated.stl").write_bytes(good_bytes[: len(good_bytes) // 3])
+    rng = np.random.default_rng(7)
+    (inbox / "garbage.ply").write_bytes(b"ply\nformat binary_little_endian 1.0\n"
+                                        + rng.bytes(5000))
+    return {"empty.stl": "empty", "notes.txt": "wrong-format", "truncated.stl": "unreadable",
+            "garbage.ply": "unreadable"}
+
+
+def test_each_bad_file_is_rejected_with_its_reason_and_good_ones_pass(tmp_path):
+    cell = make_cell(tmp_path)
+    inbox = cell / "inbox"
+    staging = tmp_path / "staging"
+    staging.mkdir()
+    write_part(staging / "good-a.stl", [59.4, 59.4, 59.4], seed=2)
+    expected = _bad_files(cell, (staging / "good-a.stl").read_bytes(), None)
+    write_part(inbox / "other-part.stl", [60, 75, 45, 30], design=SPATIAL, seed=3)
+    expected["other-part.stl"] = "another-part"
+    write_part(inbox / "crazy.stl", [60.0, 75.0, 60.0], seed=4)   # 15 deg off: implausible
+    expected["crazy.stl"] = "implausible-deviation"
+    write_part(inbox / "part-run-000009.stl", [60, 60, 60], seed=5)  # no such run
+    expected["part-run-000009.stl"] = "unknown-run"
+    with Daemon(cell, log_to_stderr=False, **seams()) as d:
+        assert d.process_file(staging / "good-a.stl").program_run == 1
+        before = (cell / "params" / "next.json").read_bytes()
+        outcomes = {p.name: d.process_file(p) for p in sorted(inbox.iterdir())}
+        assert (cell / "params" / "next.json").read_bytes() == before  # program unchanged
+        write_part(inbox / "good-b.stl", [59.8, 59.7, 59.9], seed=6)
+        assert d.process_file(inbox / "good-b.stl").program_run == 2
+    for name, kind in expected.items():
+        assert outcomes[name].status == "rejected", name
+        assert outcomes[name].kind == kind, (name, outcomes[name].reason)
+        report = json.loads((cell / "rejected" / f"{name}.error.json").read_text())
+        assert report["kind"] == kind and report["reason"] == outcomes[name].reason
+        assert (cell / "rejected" / name).is_file()
+    assert "implausible deviation: bend 1" in outcomes["crazy.stl"].reason
+    assert "limit 10" in outcomes["crazy.stl"].reason
+    assert "run 9" in outcomes["part-run-000009.stl"].reason
+    assert not any(inbox.iterdir())
+    rows = {r["name"]: r for r in journal_rows(cell)}
+    for name in expected:
+        assert rows[name]["status"] == "rejected" and rows[name]["error"]
+    assert sorted(programs(cell)) == [0, 1, 2]
+    log = (cell / "hairpin-watch.log").read_text()
+    assert all(f"rejected {name}" in log for name in expected)
+
+
+def test_same_content_twice_has_one_effect(tmp_path):
+    cell = make_cell(tmp_path)
+    staging = tmp_path / "s"
+    staging.mkdir()
+    write_part(staging / "a.stl", [59.5, 59.5, 59.5], seed=8)
+    shutil.copy(staging / "a.stl", staging / "a-copy.stl")
+    with Daemon(cell, log_to_stderr=False, **seams()) as d:
+        first = d.process_file(staging / "a.stl")
+        second = d.process_file(staging / "a-copy.stl")
+        shutil.copy(cell / "archive" / "a.stl", cell / "inbox" / "a.stl")  # the very same file
+        third = d.process_file(cell / "inbox" / "a.stl")
+    assert (first.status, first.program_run) == ("accepted", 1)
+    assert second.status == "duplicate" and "a.stl" in second.reason
+    assert third.status == "duplicate"
+    assert sorted(programs(cell)) == [0, 1]
+    assert [r["status"] for r in journal_rows(cell)] == ["accepted", "duplicate", "duplicate"]
+
+
+def test_parts_per_run_mean_outlier_and_run_names(tmp_path):
+    cell = make_cell(tmp_path, parts_per_run=4)
+    staging = tmp_path / "s"
+    staging.mkdir()
+    parts = [[59.3, 59.4, 59.2], [59.4, 59.3, 59.3], [59.2, 59.3, 59.4], [59.3, 61.5, 59.3]]
+    with Daemon(cell, log_to_stderr=False, **seams()) as d:
+        outs = []
+        for i, angles in enumerate(parts):
+            p = staging / f"p{i}-run-000000.stl"
+            write_part(p, angles, seed=20 + i, reverse=i == 1)
+            outs.append(d.process_file(p))
+        assert [o.program_run for o in outs] == [None, None, None, 1]
+        late = staging / "late-run-000000.stl"
+        write_part(late, [59.3, 59.3, 59.3], seed=30)
+        assert d.process_file(late).program_run is None  # run 0 is closed: recorded only
+    doc = programs(cell)[1]
+    assert [s["left_out"] for s in doc["scans"]] == [False, False, False, True]
+    rows = journal_rows(cell)
+    feats = [json.loads(r["features"]) for r in rows[:4]]
+    mean = np.mean([f["deviation_deg"] for f in feats[:3]], axis=0)
+    np.testing.assert_allclose([c["deviation_deg"] for c in doc["control"]], mean, atol=1e-6)
+    np.testing.assert_allclose(mean, np.mean(parts[:3], axis=0) - 60, atol=ANGLE_TOL_DEG)
+    assert [r["outlier"] for r in rows] == [0, 0, 0, 1, 0]
+    assert rows[4]["status"] == "accepted" and rows[4]["run"] == 0
+    assert "p3-run-000000.stl left out" in (cell / "hairpin-watch.log").read_text()
+
+
+def test_restart_resumes_exactly(tmp_path):
+    """Two daemons one after the other give the programs of one uninterrupted daemon."""
+    staging = tmp_path / "s"
+    staging.mkdir()
+    angles = [[59.3, 59.2, 59.4], [59.9, 59.8, 60.1], [60.05, 59.95, 60.0], [60.0, 60.02, 59.97]]
+    files = []
+    for i, a in enumerate(angles):
+        files.append(staging / f"scan-{i}.stl")
+        write_part(files[-1], a, seed=40 + i)
+    one = make_cell(tmp_path, name="one", parts_per_run=2)
+    two = make_cell(tmp_path, name="two", parts_per_run=2)
+    with Daemon(one, log_to_stderr=False, **seams()) as d:
+        for f in files:
+            shutil.copy(f, one / "inbox" / f.name)
+            d.process_file(one / "inbox" / f.name)
+    for chunk in (files[:1], files[1:3], files[3:]):
+        with Daemon(two, log_to_stderr=False, **seams()) as d:
+            for f in chunk:
+                shutil.copy(f, two / "inbox" / f.name)
+                d.process_file(two / "inbox" / f.name)
+    p1, p2 = programs(one), programs(two)
+    assert sorted(p1) == sorted(p2) == [0, 1, 2]
+    for run in p1:
+        assert comparable(p1[run]) | {"cell": ""} == comparable(p2[run]) | {"cell": ""}
