@@ -136,22 +136,7 @@ def scan_bytes(elements: list[dict[str, Any]], wire: dict[str, float], *, seed: 
     wire_mm = synth.scanned_wire(wire)
     mesh = synth.sweep_mesh(elements, wire_mm)
     result = synth.scan(mesh, seed=seed, sigma_mm=sigma_mm, holes=holes, random_pose=True)
-    to_bytes = getattr(synth, "to_bytes", None)
-    if to_bytes is not None:
-        return to_bytes(result, "stl") if _takes_two(to_bytes) else to_bytes(result)
-    return result.mesh.export(file_type="stl")
-
-
-def _takes_two(func: Callable) -> bool:
-    import inspect
-
-    try:
-        params = [p for p in inspect.signature(func).parameters.values()
-                  if p.default is inspect.Parameter.empty and p.kind in
-                  (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
-    except (TypeError, ValueError):
-        return False
-    return len(params) >= 2
+    return synth.to_bytes(result, "stl")
 
 
 def write_progressively(path: Path, data: bytes, *, chunks: int = 8, delay_s: float = 0.02) -> None:
@@ -214,7 +199,7 @@ class VirtualCell:
     part_name: str = "part"
     seed: int = 0
     batch_changes: list[BatchChange] = field(default_factory=list)
-    part_scatter: float = 1.0
+    part_scatter: float = 0.01   # relative sd of E and K part to part (FMU driver)
     machine_overrides: dict[str, float] = field(default_factory=dict)
     sigma_mm: float = 0.01
     holes: int = 6
@@ -291,6 +276,8 @@ class VirtualCell:
             "final_angle_deg": [r["final_angle_deg"] for r in results],
             "final_radius_mm": [r["final_radius_mm"] for r in results],
             "springback_deg": [r["springback_deg"] for r in results],
+            "part_youngs_modulus_gpa": results[0].get("part_youngs_modulus_gpa") if results else None,
+            "part_swift_k_mpa": results[0].get("part_swift_k_mpa") if results else None,
             "deviation_deg": [r["final_angle_deg"] - w for r, w in zip(results, reference)],
         }
         return data, record

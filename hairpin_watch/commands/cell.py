@@ -1,0 +1,83 @@
+"""``hairpin-watch cell CELL_DIR``: run the virtual bending cell (FMU + scanner) on a cell folder."""
+from __future__ import annotations
+
+import argparse
+
+HELP = "run the virtual bending cell (FMU machine + scanner simulation) on a cell folder"
+DESCRIPTION = """\
+The virtual cell behaves like the real one: it waits for params/next.json, bends the run's parts
+with the HairpinBender FMU (machine effects on, the batch's true wire, part scatter), scans each
+part with the scanner simulation (noise 0.01 mm, holes, random pose) and writes the scans into
+inbox/ in chunks as <part>_run-<N>_<k>.stl; then it waits for the next program. What it really
+made goes to virtual-cell.jsonl in the cell folder. A batch change RUN:SPEC (e.g.
+2:youngs_modulus_gpa=96,swift_k_mpa=470,width_mm=4.53) switches the wire's true properties from
+that run on without telling the daemon."""
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser("cell", help=HELP, description=DESCRIPTION,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("cell_dir", metavar="CELL_DIR", help="the cell folder (made by `hairpin-watch init`)")
+    p.add_argument("--runs", type=int, default=None, metavar="N",
+                   help="make N runs, then exit (default: until SIGTERM)")
+    p.add_argument("--batch-change", action="append", default=[], metavar="RUN:SPEC",
+                   help="from run RUN on the true wire has SPEC (key=value,...); repeatable")
+    p.add_argument("--seed", type=int, default=0, help="seed of part scatter and scanner (default 0)")
+    p.add_argument("--parts-per-run", type=int, default=None, metavar="N",
+                   help="parts per run (default: the cell config's)")
+    p.add_argument("--scatter", type=float, default=0.01,
+                   help="part-to-part scatter: relative sd of E and K (default 0.01, 0 = none)")
+    p.add_argument("--timeout", type=float, default=None, metavar="S",
+                   help="give up when no new program comes within S seconds (default: wait)")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    import signal
+    import sys
+    from pathlib import Path
+
+    from hairpin_watch.errors import UserError
+    from plant_fmu.cell import VirtualCell, parse_batch_change
+
+    if args.runs is not None and args.runs < 1:
+        raise UserError("--runs must be at least 1")
+    setup = load_cell_setup(Path(args.cell_dir))
+    changes = [parse_batch_change(text) for text in args.batch_change]
+    stop = {"flag": False}
+
+    def on_signal(signum, frame):  # finish the file in hand, then leave
+        stop["flag"] = True
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+
+    def log(line: str) -> None:
+        print(f"cell: {line}", flush=True)
+
+    wire = {**setup["wire"], **setup["material"]}
+    with VirtualCell(Path(args.cell_dir), setup["elements"], wire,
+                     parts_per_run=args.parts_per_run or setup["parts_per_run"],
+                     part_name=setup["part_name"], seed=args.seed, batch_changes=changes,
+                     part_scatter=args.scatter, log=log,
+                     should_stop=lambda: stop["flag"]) as cell:
+        log(f"{setup['part_name']}: {cell.parts_per_run} parts per run, wire "
+            f"{wire['width_mm']:g} x {wire['height_mm']:g} mm, waiting for {cell.program_path}")
+        done = cell.run(args.runs, timeout_s=args.timeout)
+    log(f"made {done} run(s)" + (" (stopped)" if stop["flag"] else ""))
+    sys.stdout.flush()
+    return 0
+
+
+def load_cell_setup(cell_dir):
+    """What the virtual cell needs from a cell folder: the design's elements, the nominal wire
+    (conductor + coating) and material of the first batch, parts per run and the part name (the
+    scan file prefix). Returns a dict with keys elements, wire, material, parts_per_run,
+    part_name."""
+    from hairpin_watch.config import load_config
+    from hairpin_watch.design import load_design
+
+    config = load_config(cell_dir)
+    design = load_design(config.design_path)
+    return {"elements": design.elements, "wire": config.wire, "material": config.material,
+            "parts_per_run": config.parts_per_run, "part_name": design.name}
