@@ -9,7 +9,6 @@
 #include "model.h"
 
 #include <math.h>
-#include <stdarg.h>
 #include <stdio.h>
 #include <string.h>
 #include <stdint.h>
@@ -61,11 +60,10 @@ void model_defaults(Model *m) {
 
 /* ------------------------------------------------------------------ logging */
 
-#if defined(__GNUC__)
 static void logf_(const Model *m, int status, const char *category, const char *fmt, ...)
     __attribute__((format(printf, 4, 5)));
-#endif
 
+#include <stdarg.h>
 static void logf_(const Model *m, int status, const char *category, const char *fmt, ...) {
     char buf[512];
     va_list ap;
@@ -226,6 +224,7 @@ static void gauss_legendre(int n, double *x, double *w) {
                 p0 = p1;
                 p1 = p2;
             }
+            if (n == 1) { p1 = z; p0 = 1.0; }
             dp = n * (z * p1 - p0) / (z * z - 1.0);
             const double dz = p1 / dp;
             z -= dz;
