@@ -101,7 +101,7 @@ def _compile_and_zip(work: Path, hash_hex: str, fmu_out: Path) -> None:
     try:
         if bin_dir not in env_path.split(os.pathsep):
             os.environ["PATH"] = bin_dir + os.pathsep + env_path
-        with _stdout_to(log), contextlib.redirect_stderr(sys.stderr):
+        with _stdout_to(log):
             build_platform_binary(folder, build_dir=build_dir,
                                   cmake_options={"CMAKE_C_STANDARD_LIBRARIES:STRING": "-lm"})
     except (subprocess.CalledProcessError, OSError) as exc:
