@@ -79,12 +79,13 @@ def latin_hypercube(n: int, seed: int) -> np.ndarray:
     return from_unit(sampler.random(n))
 
 
-def fmu_simulator() -> tuple[Simulator, str, Callable[[], None]]:
-    """The numerical process model: (springback_deg(x), FMU source hash, close)."""
+def fmu_simulator(fmu_path: Path | None = None) -> tuple[Simulator, str, Callable[[], None]]:
+    """The numerical process model: (springback_deg(x), FMU source hash, close).
+    fmu_path: a built FMU (default: the cached build of the current sources)."""
     from plant_fmu.build import source_hash
     from plant_fmu.driver import Bender
 
-    bender = Bender()
+    bender = Bender(fmu_path)
     # the parameters that are not DoE inputs stay at the paper's values (CONTRACTS.md)
     bender.set_wire(coating_mm=0.1, swift_eps0=0.002, swift_n=0.33)
     return bender.springback_deg, source_hash(), bender.close
@@ -150,7 +151,7 @@ def file_sha256(path: Path) -> str:
 def generate(out_dir: Path, *, n_train: int = N_TRAIN, n_test: int = N_TEST,
              seed_train: int = SEED_TRAIN, seed_test: int = SEED_TEST,
              simulator: Simulator | None = None, source: str | None = None,
-             progress: bool = True) -> dict[str, dict[str, str]]:
+             progress: bool = True, fmu_path: Path | None = None) -> dict[str, dict[str, str]]:
     """Draw and evaluate the training and test designs, write ``train.csv`` and ``test.csv``.
 
     simulator: None = the FMU (machine_ideal); anything else must say what it is in ``source``
@@ -159,7 +160,7 @@ def generate(out_dir: Path, *, n_train: int = N_TRAIN, n_test: int = N_TEST,
     """
     close = None
     if simulator is None:
-        simulator, source, close = fmu_simulator()
+        simulator, source, close = fmu_simulator(fmu_path)
     elif not source:
         raise MetamodelError("a simulator other than the FMU must name its source")
     out_dir = Path(out_dir)

@@ -26,13 +26,14 @@ ONNX_TOLERANCE_DEG = 1e-5
 def regenerate(out_dir: Path | None = None, *, quick: bool = False, epochs: int | None = None,
                seed: int = 0, reuse_data: bool = False,
                simulator: Callable[[np.ndarray], np.ndarray] | None = None,
-               source: str | None = None, progress: bool = True,
+               source: str | None = None, progress: bool = True, fmu_path: Path | None = None,
                log: Callable[[str], None] = print) -> dict:
     """Run the whole metamodel pipeline; return the model card (also written as JSON).
 
     quick: a small DoE (48 + 16 runs) and 25 epochs, for tests.
     reuse_data: keep existing data/*.csv when their FMU source hash is the current one.
     simulator/source: evaluate the DoE with something else than the FMU (experiments only).
+    fmu_path: a built FMU for the DoE (default: the cached build of the current sources).
     """
     from models import export, train
 
@@ -55,7 +56,7 @@ def regenerate(out_dir: Path | None = None, *, quick: bool = False, epochs: int 
         log(f"DoE: {n_train} training + {n_test} test runs on "
             f"{'the FMU (machine_ideal)' if simulator is None else source}")
         doe.generate(data_dir, n_train=n_train, n_test=n_test, simulator=simulator, source=source,
-                     progress=progress)
+                     progress=progress, fmu_path=fmu_path)
     x, y, meta_train = doe.read_csv(paths["train"])
     x_test, y_test, meta_test = doe.read_csv(paths["test"])
 

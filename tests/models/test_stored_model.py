@@ -1,0 +1,64 @@
+"""The committed DoE data and model: same FMU sources, reproducible data, the MAE bound."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from models import doe
+from models.runtime import DEFAULT_ONNX, Metamodel
+
+DATA = DEFAULT_ONNX.parent / "data"
+CARD = DEFAULT_ONNX.with_suffix(".json")
+MAE_BOUND_DEG = 0.03
+
+
+@pytest.fixture(scope="module")
+def stored():
+    return {name: doe.read_csv(DATA / f"{name}.csv") for name in ("train", "test")}
+
+
+def test_stored_data_come_from_the_current_fmu_sources(stored):
+    from plant_fmu.build import source_hash
+
+    current = source_hash()
+    for name, (_, _, meta) in stored.items():
+        assert meta["fmu_source_hash"] == current, (
+            f"{name}.csv was made by another plant version: run `hairpin-watch train`")
+    assert json.loads(CARD.read_text())["data"]["fmu_source_hash"] == current
+
+
+def test_card_names_the_stored_files():
+    card = json.loads(CARD.read_text())
+    for name in ("train", "test"):
+        assert card["data"][name]["sha256"] == doe.file_sha256(DATA / f"{name}.csv")
+    assert card["data"]["train"]["runs"] == doe.N_TRAIN
+    assert card["data"]["test"]["runs"] == doe.N_TEST
+    assert card["quick"] is False
+
+
+def test_stored_springbacks_are_the_fmus(stored, fmu_path):
+    """Re-run some stored rows on the FMU: the data set is the plant's, not a stand-in's."""
+    from plant_fmu.driver import Bender
+
+    x, y, _ = stored["test"]
+    rows = np.arange(0, len(x), 9)
+    with Bender(fmu_path) as bender:
+        again = bender.springback_deg(x[rows])
+    np.testing.assert_allclose(again, y[rows], rtol=1e-7, atol=1e-8)
+
+
+def test_committed_model_meets_the_mae_bound_on_the_stored_test_set(stored):
+    x, y, _ = stored["test"]
+    mm = Metamodel.load()
+    pred = mm.predict(x)
+    mae = np.mean(np.abs(pred - y))
+    assert mae < MAE_BOUND_DEG
+    card = json.loads(CARD.read_text())
+    assert card["metrics"]["test"]["ann"]["mae_deg"] == pytest.approx(mae, rel=1e-3, abs=1e-6)
+    # the ANN beats its linear reference, whose coefficients in the card reproduce its MAE
+    lin = card["linear_reference"]
+    lin_pred = lin["intercept"] + x @ np.array(lin["coefficients"])
+    assert np.mean(np.abs(lin_pred - y)) == pytest.approx(card["metrics"]["test"]["linear"]["mae_deg"])
+    assert mae < 0.5 * card["metrics"]["test"]["linear"]["mae_deg"]
