@@ -104,7 +104,7 @@ def initial_guess(points: np.ndarray, voxel_mm: float = 1.0, link_mm: float = 1.
     db = dijkstra(g, directed=False, indices=b)
     length = da[b]
     ok = np.isfinite(da) & np.isfinite(db)
-    s = 0.5 * (da + (length - db))[ok]
+    s = np.maximum(0.5 * (da + (length - db))[ok], 0.0)
     c = cent[ok]
     k = np.floor(s / bin_mm).astype(int)
     n = k.max() + 1
@@ -243,20 +243,23 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
     """Refine the guess (k, 3) against the surface samples (m, 3) -> :class:`WireCenterline`."""
     rng = np.random.default_rng(12345)
     perm = rng.permutation(len(points))
+    alive = np.ones(len(points), bool)     # False: off the wire's surface (fragments, strays)
     poly = guess
     ideal = None            # (hw, hh, r)
     prev_aw = None          # (samples, a_w) of the last pass, to start theta
     box_ext = np.zeros((0, 2))
     srms = float('nan')
     for spacing, n_pts in schedule:
-        pts = points[perm[:n_pts]] if n_pts < len(points) else points
+        gidx = perm[:n_pts] if n_pts < len(points) else np.arange(len(points))
+        gidx = gidx[alive[gidx]]
+        pts = points[gidx]
         samples, _ = resample(poly, spacing)
         t, k = derivatives(samples, spacing)
         if ideal is None:
             k = np.zeros_like(k)        # the graph guess is too rough for curvature
         e1, e2 = transport_frame(t)
         reach = 6.0 if ideal is None else math.hypot(ideal[0], ideal[1]) + 0.6
-        uv, sec, _ = section_coordinates(pts, samples, t, k, e1, e2, spacing, reach)
+        uv, sec, used = section_coordinates(pts, samples, t, k, e1, e2, spacing, reach)
         n_sec = len(samples)
         if ideal is None:
             center, theta, ext, cnt = box_poses(uv, sec, n_sec)
@@ -288,7 +291,9 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
             aw = prev_aw[1][j]
             theta0 = np.arctan2(np.sum(aw * e2, 1), np.sum(aw * e1, 1))
             start = ideal
-            center, theta, rms, nin = fit_poses(uv, sec, n_sec, *ideal, np.zeros((n_sec, 2)), theta0)
+            # the start is good to ~0.05 mm now: points far off the contour never get weight
+            center, theta, rms, nin = fit_poses(uv, sec, n_sec, *ideal, np.zeros((n_sec, 2)), theta0,
+                                                clips_mm=(0.3, 0.2, 0.12, 0.08, 0.06))
             sel = slice(None)
         # step 6: the ideal section from all points in their sections' frames
         cs, sn = np.cos(theta)[sec], np.sin(theta)[sec]
@@ -303,6 +308,12 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
             print('ideal', start, '->', ideal, srms)
         center, theta, rms, nin = fit_poses(uv, sec, n_sec, hw, hh, r, center, theta,
                                             iterations=4, clips_mm=(0.15, 0.08, 0.06))
+        # points well off their section's contour are no wire surface: drop them for good
+        cs, sn = np.cos(theta)[sec], np.sin(theta)[sec]
+        dd = uv - center[sec]
+        q = np.stack([cs * dd[:, 0] + sn * dd[:, 1], -sn * dd[:, 0] + cs * dd[:, 1]], 1)
+        off = np.abs(rr_distance(q, hw, hh, r)[0]) > (0.6 if spacing == schedule[0][0] else 0.2)
+        alive[gidx[used[off]]] = False
         # step 4: the cut must enclose the previous centroid (the sample itself), enough inliers
         cs, sn = np.cos(theta), np.sin(theta)
         q0 = np.stack([-(cs * center[:, 0] + sn * center[:, 1]),
@@ -316,6 +327,14 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
         if valid.sum() < 10:
             raise ScanError(f"{name}: the sections do not fit a rectangular wire")
         centers = samples + center[:, :1] * e1 + center[:, 1:] * e2
+        # a center off the smooth course of its neighbours is a bad cut (few points, strays)
+        iv = np.flatnonzero(valid)
+        if len(iv) > 15:
+            win = min(max(int(round(2.0 / spacing)) * 2 + 1, 7), (len(iv) // 2) * 2 - 1)
+            sm = savgol_filter(centers[iv], win, 2, axis=0, mode="interp")
+            dev = np.linalg.norm(centers[iv] - sm, axis=1)
+            lim = max(5.0 * float(np.median(dev)), 0.3 if spacing == schedule[0][0] else 0.02)
+            valid[iv[dev > lim]] = False
         aw3 = np.cos(theta)[:, None] * e1 + np.sin(theta)[:, None] * e2
         prev_aw = (samples, aw3)
         vc = centers[valid]
@@ -340,19 +359,30 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
     keep = keep[(keep >= first_ok) & (keep <= last_ok)]
     del arc_v
     meas = centers[keep]
-    out_pts, out_valid, out_theta, out_rms = _rebuild_ends(meas, theta[keep], rms[keep], ends,
-                                                           spacing)
-    t, k = derivatives_nonuniform(out_pts)
+    full, measured = _rebuild_ends(meas, ends, spacing)
+    # step 8: a cubic spline through the centers (and rebuilt ends), sampled uniformly
+    from scipy.interpolate import make_interp_spline
+
+    arc_f = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(full, axis=0), axis=1))]
+    ok = np.r_[True, np.diff(arc_f) > 1e-6]
+    spl = make_interp_spline(arc_f[ok], full[ok], k=3)
+    n_out = max(int(round(arc_f[-1] / spacing)), 4)
+    arc_u = np.linspace(0.0, arc_f[-1], n_out + 1)
+    out_pts = spl(arc_u)
+    t, k = derivatives(out_pts, arc_u[1] - arc_u[0])
     e1, e2 = transport_frame(t)
-    # orientation: a_w of the measured sections carried into the final frames
-    aw_meas = prev_aw[1][keep]
-    j = cKDTree(meas).query(out_pts, k=1)[1]
-    aw = aw_meas[j]
+    # measured = within half a spacing of a kept section; orientation from the nearest one
+    dist, j = cKDTree(meas).query(out_pts, k=1)
+    arc_m = arc_f[measured]
+    inside = (arc_u >= arc_m[0] - 1e-9) & (arc_u <= arc_m[-1] + 1e-9)
+    out_valid = (dist < 0.6 * spacing) & inside
+    out_rms = np.where(out_valid, rms[keep][j], np.nan)
+    aw = prev_aw[1][keep][j]
     aw = aw - np.sum(aw * t, 1, keepdims=True) * t
     aw /= np.linalg.norm(aw, axis=1, keepdims=True)
     th = np.arctan2(np.sum(aw * e2, 1), np.sum(aw * e1, 1))
     th = np.unwrap(2.0 * th) / 2.0
-    arc = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(out_pts, axis=0), axis=1))]
+    arc = arc_u
     hw, hh, r = ideal
     return WireCenterline(points_mm=out_pts, arc_mm=arc, tangents=t, a_w=aw, a_h=np.cross(t, aw),
                           e1=e1, e2=e2, theta_rad=th, curvature=k, valid=out_valid,
@@ -366,10 +396,13 @@ def _arc_of(samples: np.ndarray, p: np.ndarray) -> float:
     return float(np.sum(np.linalg.norm(np.diff(samples[: i + 1], axis=0), axis=1)))
 
 
-def _rebuild_ends(meas: np.ndarray, theta: np.ndarray, rms: np.ndarray, ends: list[np.ndarray],
-                  spacing: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Measured centers (m, 3) + extrapolated leg ends at the same spacing -> full centerline."""
-    parts, valid, ths, rmss = [], [], [], []
+def _rebuild_ends(meas: np.ndarray, ends: list[np.ndarray], spacing: float
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Measured centers (m, 3) + leg ends extrapolated along the end tangents (step 9).
+
+    Returns (points (k, 3), measured (k,) bool).
+    """
+    parts = []
     for side in (0, 1):
         seq = meas if side == 1 else meas[::-1]
         arcv = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(seq, axis=0), axis=1))]
@@ -378,14 +411,12 @@ def _rebuild_ends(meas: np.ndarray, theta: np.ndarray, rms: np.ndarray, ends: li
         last = c0 + np.dot(tail[-1] - c0, d) * d
         gap = float(np.dot(ends[side] - last, d))
         n = max(int(math.ceil(gap / spacing)), 1) if gap > 1e-6 else 0
-        ext = last + (np.arange(1, n + 1) / max(n, 1) * gap)[:, None] * d
-        parts.append(ext)
+        parts.append(last + (np.arange(1, n + 1) / max(n, 1) * gap)[:, None] * d)
     lead = parts[0][::-1]
     pts = np.concatenate([lead, meas, parts[1]])
-    valid = np.r_[np.zeros(len(lead), bool), np.ones(len(meas), bool), np.zeros(len(parts[1]), bool)]
-    ths = np.r_[np.full(len(lead), theta[0]), theta, np.full(len(parts[1]), theta[-1])]
-    rmss = np.r_[np.full(len(lead), np.nan), rms, np.full(len(parts[1]), np.nan)]
-    return pts, valid, ths, rmss
+    measured = np.r_[np.zeros(len(lead), bool), np.ones(len(meas), bool),
+                     np.zeros(len(parts[1]), bool)]
+    return pts, measured
 
 
 def derivatives_nonuniform(points: np.ndarray, smooth_mm: float = SMOOTH_MM
