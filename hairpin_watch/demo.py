@@ -1,0 +1,308 @@
+"""The main demo: the paper's validation (section 5) on the virtual cell.
+
+For each wire: a cell folder made with ``hairpin-watch init``, the daemon (``hairpin-watch watch``)
+and the virtual cell (``hairpin-watch cell``) as two separate processes, N runs. The deviations come
+from the daemon's bending programs: ``params/run-<k>.json`` carries in ``control`` the mean
+deviation of run k-1 that it was made from. The virtual cell's own log of what the FMU really bent
+(``virtual-cell.jsonl``) is read alongside, to tell measurement error from control error.
+
+Processes run in their own session, so a Ctrl-C reaches only the demo, which then stops both
+children with SIGTERM (and SIGKILL if one does not exit within its grace time).
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from hairpin_watch.errors import UserError
+
+REPO_SAMPLES = Path(__file__).resolve().parent.parent / "samples" / "designs"
+PAPER_DESIGN = REPO_SAMPLES / "paper_3x60.json"
+
+#: The paper's three wires (conductor sizes). The paper gives no edge radius for the second and
+#: third wire; we pick ones below half the height (3.20 x 2.80: 0.7 mm, 5.00 x 2.00: 0.6 mm).
+PAPER_WIRES = (
+    ("4.50x2.36", {"width_mm": 4.5, "height_mm": 2.36, "edge_radius_mm": 0.7}),
+    ("3.20x2.80", {"width_mm": 3.2, "height_mm": 2.8, "edge_radius_mm": 0.7}),
+    ("5.00x2.00", {"width_mm": 5.0, "height_mm": 2.0, "edge_radius_mm": 0.6}),
+)
+STOP_GRACE_S = 20.0
+
+
+def program_path(cell_dir: Path, run: int) -> Path:
+    return Path(cell_dir) / "params" / f"run-{run:06d}.json"
+
+
+def wire_label(wire: dict[str, float]) -> str:
+    return f"{wire['width_mm']:.2f}x{wire['height_mm']:.2f}"
+
+
+# ---------------------------------------------------------------------------------------------
+# child processes
+@dataclass
+class Child:
+    """A ``hairpin-watch`` subcommand in its own session, output to a log file."""
+
+    name: str
+    argv: list[str]
+    log_path: Path
+    proc: subprocess.Popen | None = None
+
+    def start(self) -> "Child":
+        self.log_path.parent.mkdir(parents=True, exist_ok=True)
+        handle = open(self.log_path, "ab")
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        self.proc = subprocess.Popen([sys.executable, "-m", "hairpin_watch", *self.argv],
+                                     stdout=handle, stderr=subprocess.STDOUT,
+                                     stdin=subprocess.DEVNULL, start_new_session=True, env=env)
+        handle.close()
+        return self
+
+    def alive(self) -> bool:
+        return self.proc is not None and self.proc.poll() is None
+
+    def tail(self, lines: int = 8) -> str:
+        try:
+            text = self.log_path.read_text(encoding="utf-8", errors="replace")
+        except FileNotFoundError:
+            return ""
+        return "\n".join(text.strip().splitlines()[-lines:])
+
+    def stop(self, grace_s: float = STOP_GRACE_S) -> int | None:
+        """SIGTERM, wait up to ``grace_s``, then SIGKILL. Returns the exit status."""
+        if self.proc is None:
+            return None
+        if self.proc.poll() is None:
+            try:
+                self.proc.send_signal(signal.SIGTERM)
+                self.proc.wait(timeout=grace_s)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+            except ProcessLookupError:
+                pass
+        return self.proc.returncode
+
+
+def hairpin_cmd(argv: list[str], timeout_s: float = 120.0) -> subprocess.CompletedProcess:
+    """Run a short ``hairpin-watch`` command to completion; UserError with its message on failure."""
+    try:
+        done = subprocess.run([sys.executable, "-m", "hairpin_watch", *argv], capture_output=True,
+                              text=True, timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        raise UserError(f"`hairpin-watch {' '.join(argv)}` did not finish within {timeout_s:g} s") \
+            from None
+    if done.returncode != 0:
+        last = (done.stderr.strip() or done.stdout.strip()).splitlines()[-1:] or ["no output"]
+        raise UserError(f"`hairpin-watch {argv[0]}` failed (status {done.returncode}): {last[0]}")
+    return done
+
+
+# ---------------------------------------------------------------------------------------------
+# one wire
+@dataclass
+class WireResult:
+    wire: str
+    cell_dir: Path
+    reference_deg: list[float] = field(default_factory=list)
+    measured_deviation_deg: dict[int, list[float]] = field(default_factory=dict)
+    true_deviation_deg: dict[int, list[float]] = field(default_factory=dict)
+    recording: Path | None = None
+
+
+def control_deviation(program: dict[str, Any]) -> list[float] | None:
+    """The mean deviation per bend a program was made from (None for a model-based run 0)."""
+    control = program.get("control") or []
+    values = [c.get("deviation_deg") for c in control]
+    if not values or any(v is None for v in values):
+        return None
+    return [float(v) for v in values]
+
+
+def wait_for_program(cell_dir: Path, run: int, children: list[Child], timeout_s: float
+                     ) -> dict[str, Any]:
+    """Wait until the daemon has written ``params/run-<run>.json``; a dead child or the
+    timeout raise UserError naming what happened."""
+    path = program_path(cell_dir, run)
+    start = time.monotonic()
+    while True:
+        if path.exists():
+            try:
+                return json.loads(path.read_text(encoding="utf-8"))
+            except json.JSONDecodeError:  # never expected (atomic writes); read again
+                pass
+        for child in children:
+            code = child.proc.poll() if child.proc else None
+            if code is not None and (code != 0 or child.name == "daemon"):
+                raise UserError(f"the {child.name} exited with status {code} before run {run}'s "
+                                f"program; its log {child.log_path} ends: "
+                                f"{child.tail(1) or '(empty)'}")
+        if time.monotonic() - start > timeout_s:
+            raise UserError(f"no program for run {run} in {cell_dir / 'params'} after "
+                            f"{timeout_s:g} s (logs: {children[0].log_path.parent})")
+        time.sleep(0.1)
+
+
+def make_design(design_path: Path, wire: dict[str, float] | None, out: Path) -> Path:
+    """A copy of the design file with its wire's conductor sizes replaced (coating kept)."""
+    data = json.loads(Path(design_path).read_text(encoding="utf-8"))
+    if wire is not None:
+        data["wire"] = {**data["wire"], **wire}
+        data["name"] = f"{data.get('name', 'part')}"
+        data["description"] = (data.get("description", "") +
+                               f" Wire {wire_label(data['wire'])} r{wire['edge_radius_mm']:g}.")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
+    return out
+
+
+def run_wire(folder: Path, label: str, design_file: Path, *, runs: int, parts_per_run: int,
+             batch_changes: list[str], seed: int, progress: Callable[[str], None],
+             run_timeout_s: float) -> WireResult:
+    """Init a cell folder for one wire, run daemon + virtual cell for ``runs`` runs, stop both."""
+    from plant_fmu.cell import true_mean_deviation
+
+    cell_dir = folder / f"cell-{label}"
+    hairpin_cmd(["init", str(cell_dir), "--design", str(design_file),
+                 "--parts-per-run", str(parts_per_run)])
+    design = json.loads(design_file.read_text(encoding="utf-8"))
+    result = WireResult(label, cell_dir,
+                        [e["angle_deg"] for e in design["elements"] if e["kind"] == "B"])
+    logs = folder / "logs"
+    daemon = Child("daemon", ["watch", str(cell_dir)], logs / f"daemon-{label}.log")
+    cell_argv = ["cell", str(cell_dir), "--runs", str(runs), "--seed", str(seed),
+                 "--timeout", str(run_timeout_s)]
+    for change in batch_changes:
+        cell_argv += ["--batch-change", change]
+    cell = Child("virtual cell", cell_argv, logs / f"cell-{label}.log")
+    children = [daemon, cell]
+    try:
+        daemon.start()
+        cell.start()
+        wait_for_program(cell_dir, 0, children, run_timeout_s)
+        for run in range(1, runs + 1):
+            program = wait_for_program(cell_dir, run, children, run_timeout_s)
+            measured = control_deviation(program)
+            if measured is None:
+                raise UserError(f"program run {run} of {cell_dir} has no measured deviation")
+            result.measured_deviation_deg[run - 1] = measured
+            truth = true_mean_deviation(cell_dir).get(run - 1)
+            if truth is not None:
+                result.true_deviation_deg[run - 1] = [float(v) for v in truth]
+            progress(f"{label} run {run - 1}: mean deviation "
+                     f"{' '.join(f'{d:+.3f}' for d in measured)} deg "
+                     f"(FMU truth {' '.join(f'{d:+.3f}' for d in (truth if truth is not None else []))})")
+    finally:
+        codes = {child.name: child.stop() for child in reversed(children)}
+    if codes.get("daemon") not in (0, None):
+        progress(f"{label}: warning: the daemon exited with status {codes['daemon']} on SIGTERM")
+    recordings = sorted((cell_dir / "recordings").glob("*.rrd"))
+    result.recording = recordings[-1] if recordings else None
+    return result
+
+
+# ---------------------------------------------------------------------------------------------
+# results
+def format_table(results: list[WireResult]) -> str:
+    """The paper's Figs. 14-16 as text: mean deviation of each BOP per run, per wire."""
+    lines = []
+    for res in results:
+        n = len(res.reference_deg)
+        lines.append(f"wire {res.wire} (reference {', '.join(f'{w:g}' for w in res.reference_deg)} deg)")
+        head = "  run " + "".join(f"  BOP {k + 1:>2} " for k in range(n)) + "  |  FMU truth per BOP"
+        lines.append(head)
+        for run, dev in sorted(res.measured_deviation_deg.items()):
+            truth = res.true_deviation_deg.get(run, [])
+            lines.append(f"  {run:>3} " + "".join(f" {d:+8.3f}" for d in dev) + "   | "
+                         + " ".join(f"{d:+.3f}" for d in truth))
+    return "\n".join(lines)
+
+
+def plot_convergence(results: list[WireResult], path: Path, bound_deg: float = 0.05) -> Path:
+    """PNG: deviation per BOP over runs, one panel per wire."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(results), figsize=(4.2 * len(results), 3.6), sharey=True,
+                             squeeze=False)
+    for ax, res in zip(axes[0], results):
+        runs = sorted(res.measured_deviation_deg)
+        dev = np.array([res.measured_deviation_deg[r] for r in runs])
+        ax.axhspan(-bound_deg, bound_deg, color="tab:green", alpha=0.15, lw=0,
+                   label=f"±{bound_deg:g} deg")
+        ax.axhline(0.0, color="k", lw=0.8)
+        markers = "osD^v<>p"
+        for k in range(dev.shape[1] if dev.size else 0):  # shrinking markers: equal BOPs stay visible
+            ax.plot(runs, dev[:, k], marker=markers[k % len(markers)], ms=9 - 1.5 * (k % 4),
+                    lw=1.2, label=f"BOP {k + 1}")
+        ax.set_title(f"wire {res.wire} mm²")
+        ax.set_xlabel("run")
+        ax.set_xticks(runs)
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("mean deviation (deg)")
+    axes[0][-1].legend(loc="lower right", fontsize=8)
+    fig.suptitle("hairpin-watch on the virtual cell: bend angle deviation per run")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def merge_recordings(paths: list[Path], out: Path) -> Path | None:
+    """One .rrd with every wire's recording (``rerun rrd merge``); None when it cannot."""
+    paths = [p for p in paths if p is not None and p.exists()]
+    if not paths:
+        return None
+    if len(paths) == 1:
+        return paths[0]
+    rerun = shutil.which("rerun") or str(Path(sys.executable).parent / "rerun")
+    try:
+        done = subprocess.run([rerun, "rrd", "merge", "--continue-on-error", *map(str, paths),
+                               "-o", str(out)], capture_output=True, timeout=120)
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    return out if done.returncode == 0 and out.exists() else None
+
+
+def run_demo(folder: Path, *, runs: int, parts_per_run: int, design_path: Path = PAPER_DESIGN,
+             wires=PAPER_WIRES, batch_changes: list[str] | None = None, seed: int = 0,
+             progress: Callable[[str], None] = print, run_timeout_s: float | None = None
+             ) -> dict[str, Any]:
+    """The whole demo; returns the --json document plus ``results`` (WireResult list)."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    timeout_s = run_timeout_s or 90.0 + 20.0 * parts_per_run
+    results = []
+    for label, wire in wires:
+        if label is None:  # a design of its own: its own wire
+            label = wire_label(json.loads(Path(design_path).read_text(encoding="utf-8"))["wire"])
+        design_file = make_design(design_path, wire, folder / "designs" / f"design-{label}.json")
+        progress(f"{label}: cell folder {folder / f'cell-{label}'}, {runs} runs of "
+                 f"{parts_per_run} parts")
+        results.append(run_wire(folder, label, design_file, runs=runs,
+                                parts_per_run=parts_per_run, batch_changes=batch_changes or [],
+                                seed=seed, progress=progress, run_timeout_s=timeout_s))
+    plot = plot_convergence(results, folder / "convergence.png")
+    recording = merge_recordings([r.recording for r in results], folder / "demo.rrd")
+    return {
+        "wires": [{"wire": r.wire,
+                   "runs": [{"run": run, "mean_deviation_deg": dev}
+                            for run, dev in sorted(r.measured_deviation_deg.items())]}
+                  for r in results],
+        "plot": str(plot),
+        "recording": str(recording) if recording else None,
+        "results": results,
+    }
