@@ -110,6 +110,8 @@ def compare(analysis: Any, elements: list[dict[str, Any]], wire: dict[str, float
     def score(e: dict[str, Any]) -> float:
         if not e["kinds_ok"]:
             return float("inf")
+        if not e["axes_ok"]:
+            return 1e6
         return float(np.nansum([e["angle_deg"], e["length_mm"], e["radius_mm"]]))
 
     out = ef if score(ef) <= score(er) else er

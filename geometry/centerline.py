@@ -237,6 +237,31 @@ def _end_position(points: np.ndarray, anchor: np.ndarray, d: np.ndarray, reach_m
     return float(np.quantile(pr, 0.998))
 
 
+def _dual_start(uv: np.ndarray, sec: np.ndarray, n_sec: int, start: tuple[float, float, float],
+                center: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pose fit from theta and theta + 90 deg (a near-square section's principal axes may slip);
+    the start with the lower truncated quadratic cost wins. Returns (center, theta)."""
+    c2 = np.concatenate([center, center])
+    th2 = np.concatenate([theta, theta + 0.5 * np.pi])
+    sec2 = np.concatenate([sec, sec + n_sec])
+    cf, tf, rms, nin = fit_poses(np.concatenate([uv, uv]), sec2, 2 * n_sec, *start, c2, th2,
+                                 clips_mm=(0.8, 0.5, 0.4, 0.3, 0.3))
+    tot = np.bincount(sec2, minlength=2 * n_sec).astype(float)
+    cost = (rms ** 2 * nin + 0.3 ** 2 * (tot - nin)) / np.maximum(tot, 1.0)
+    pick = cost[n_sec:] < cost[:n_sec]
+    return (np.where(pick[:, None], cf[n_sec:], cf[:n_sec]), np.where(pick, tf[n_sec:], tf[:n_sec]))
+
+
+def _leg_end(seq: np.ndarray, pts: np.ndarray, reach: float) -> np.ndarray:
+    """End point (3,) beyond the last of the ordered centers seq (m, 3), along the leg's tangent."""
+    arcv = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(seq, axis=0), axis=1))]
+    tail = seq[arcv >= arcv[-1] - END_FIT_MM]
+    c0, d = _line_fit(tail)
+    anchor = c0 + np.dot(tail[-1] - c0, d) * d
+    ext = _end_position(pts, anchor, d, reach)
+    return anchor + max(ext or 0.0, 0.0) * d
+
+
 # --------------------------------------------------------------------------- steps 3-9
 def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
            schedule: tuple[tuple[float, int], ...] = SCHEDULE) -> WireCenterline:
@@ -249,18 +274,34 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
     prev_aw = None          # (samples, a_w) of the last pass, to start theta
     box_ext = np.zeros((0, 2))
     srms = float('nan')
-    for spacing, n_pts in schedule:
+    for pass_no, (spacing, n_pts) in enumerate(schedule):
         gidx = perm[:n_pts] if n_pts < len(points) else np.arange(len(points))
         gidx = gidx[alive[gidx]]
         pts = points[gidx]
         samples, _ = resample(poly, spacing)
         t, k = derivatives(samples, spacing)
-        if ideal is None:
+        if pass_no == 0:
             k = np.zeros_like(k)        # the graph guess is too rough for curvature
         e1, e2 = transport_frame(t)
-        reach = 6.0 if ideal is None else math.hypot(ideal[0], ideal[1]) + 0.6
+        reach = 6.0 if pass_no == 0 else (math.hypot(ideal[0], ideal[1]) + 0.6 if ideal else
+                                          math.hypot(hw0, hh0) + 1.0)
         uv, sec, used = section_coordinates(pts, samples, t, k, e1, e2, spacing, reach)
         n_sec = len(samples)
+        if pass_no == 0:
+            # boxes only: the graph guess's cuts are too oblique for a section model
+            center, theta, ext, cnt = box_poses(uv, sec, n_sec)
+            valid = cnt >= 10
+            if valid.sum() < 5:
+                raise ScanError(f"{name}: no usable cross-sections; this is no wire")
+            hw0, hh0 = 0.5 * np.percentile(ext[valid], 25, axis=0)
+            if not (0.3 < hh0 and hw0 < 12.0):
+                raise ScanError(f"{name}: cross-section {2 * hw0:.2f} x {2 * hh0:.2f} mm is no wire")
+            centers = samples + center[:, :1] * e1 + center[:, 1:] * e2
+            vc = centers[valid]
+            prev_aw = (samples, np.cos(theta)[:, None] * e1 + np.sin(theta)[:, None] * e2)
+            poly = np.concatenate([_leg_end(vc[::-1], pts, math.hypot(hw0, hh0) + 0.5)[None], vc,
+                                   _leg_end(vc, pts, math.hypot(hw0, hh0) + 0.5)[None]])
+            continue
         if ideal is None:
             center, theta, ext, cnt = box_poses(uv, sec, n_sec)
             good = cnt >= 10
@@ -272,18 +313,15 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
             if not (0.3 < hh0 and hw0 < 12.0):
                 raise ScanError(f"{name}: cross-section {2 * hw0:.2f} x {2 * hh0:.2f} mm is no wire")
             start = (hw0, hh0, 0.35 * hh0)
-            # two starts against a 90 deg slip of the principal axes (near-square sections)
-            c2 = np.concatenate([center, center])
-            th2 = np.concatenate([theta, theta + 0.5 * np.pi])
-            sec2 = np.concatenate([sec, sec + n_sec])
-            cf, tf, rms, nin = fit_poses(np.concatenate([uv, uv]), sec2, 2 * n_sec, *start, c2, th2,
-                                         clips_mm=(0.8, 0.5, 0.4, 0.3, 0.3))
-            # truncated quadratic cost of each start; the lower one wins
-            tot = np.bincount(sec2, minlength=2 * n_sec).astype(float)
-            cost = (rms ** 2 * nin + 0.3 ** 2 * (tot - nin)) / np.maximum(tot, 1.0)
-            pick = cost[n_sec:] < cost[:n_sec]
-            center = np.where(pick[:, None], cf[n_sec:], cf[:n_sec])
-            theta = np.where(pick, tf[n_sec:], tf[:n_sec])
+            center, theta = _dual_start(uv, sec, n_sec, start, center, theta)
+            cs, sn = np.cos(theta)[sec], np.sin(theta)[sec]
+            dd = uv - center[sec]
+            q = np.stack([cs * dd[:, 0] + sn * dd[:, 1], -sn * dd[:, 0] + cs * dd[:, 1]], 1)
+            start = fit_ideal_section(q[good[sec]], *start)[:3]
+            if start[1] > start[0]:
+                start = (start[1], start[0], start[2])
+            # once more with the fitted section: a near-square wire needs the exact aspect
+            center, theta = _dual_start(uv, sec, n_sec, start, center, theta)
             sel = good[sec]
         else:
             # start theta from the last pass's width axes, projected into the new planes
@@ -312,7 +350,7 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
         cs, sn = np.cos(theta)[sec], np.sin(theta)[sec]
         dd = uv - center[sec]
         q = np.stack([cs * dd[:, 0] + sn * dd[:, 1], -sn * dd[:, 0] + cs * dd[:, 1]], 1)
-        off = np.abs(rr_distance(q, hw, hh, r)[0]) > (0.6 if spacing == schedule[0][0] else 0.2)
+        off = np.abs(rr_distance(q, hw, hh, r)[0]) > (0.6 if pass_no == 1 else 0.2)
         alive[gidx[used[off]]] = False
         # step 4: the cut must enclose the previous centroid (the sample itself), enough inliers
         cs, sn = np.cos(theta), np.sin(theta)
@@ -333,7 +371,7 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
             win = min(max(int(round(2.0 / spacing)) * 2 + 1, 7), (len(iv) // 2) * 2 - 1)
             sm = savgol_filter(centers[iv], win, 2, axis=0, mode="interp")
             dev = np.linalg.norm(centers[iv] - sm, axis=1)
-            lim = max(5.0 * float(np.median(dev)), 0.3 if spacing == schedule[0][0] else 0.02)
+            lim = max(5.0 * float(np.median(dev)), 0.3 if pass_no == 1 else 0.02)
             valid[iv[dev > lim]] = False
         aw3 = np.cos(theta)[:, None] * e1 + np.sin(theta)[:, None] * e2
         prev_aw = (samples, aw3)
