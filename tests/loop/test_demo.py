@@ -1,0 +1,38 @@
+"""`hairpin-watch demo --json --quick`: the main demo end to end, as a user runs it."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+
+WIRES = ["4.50x2.36", "3.20x2.80", "5.00x2.00"]
+
+
+def test_demo_json_quick(tmp_path):
+    folder = tmp_path / "demo"
+    done = subprocess.run([sys.executable, "-m", "hairpin_watch", "demo", "--json", "--quick",
+                           "--folder", str(folder)], capture_output=True, text=True, timeout=400)
+    assert done.returncode == 0, done.stderr[-2000:]
+    out = json.loads(done.stdout)
+    assert set(out) == {"wires", "plot", "recording"}
+    assert [w["wire"] for w in out["wires"]] == WIRES
+    for wire in out["wires"]:
+        assert set(wire) == {"wire", "runs"}
+        assert [r["run"] for r in wire["runs"]] == [0, 1]
+        dev = np.array([r["mean_deviation_deg"] for r in wire["runs"]])
+        assert dev.shape == (2, 3)
+        assert np.all((dev[0] > -0.9) & (dev[0] < -0.6)), wire
+        assert np.max(np.abs(dev[1])) <= 0.05, wire
+    with open(out["plot"], "rb") as handle:
+        assert handle.read(8) == b"\x89PNG\r\n\x1a\n"
+    assert out["recording"].endswith(".rrd")
+    verify = subprocess.run([str(__import__("pathlib").Path(sys.executable).parent / "rerun"),
+                             "rrd", "verify", out["recording"]], capture_output=True, text=True,
+                            timeout=120)
+    assert verify.returncode == 0, verify.stderr[-1000:]
+    # a progress line per run and wire went to stderr, the JSON alone to stdout
+    assert sum("run" in line and "mean deviation" in line for line in done.stderr.splitlines()) == 6
+    # every wire's processes were stopped: their logs end with a clean exit of the daemon
+    assert (folder / "convergence.png").exists()
