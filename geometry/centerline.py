@@ -278,6 +278,11 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
         gidx = perm[:n_pts] if n_pts < len(points) else np.arange(len(points))
         gidx = gidx[alive[gidx]]
         pts = points[gidx]
+        if pass_no == len(schedule) - 1 and ideal:
+            # a section must hold a ring of mesh vertices: no thinner than 1.5 x their spacing
+            perimeter = 4.0 * (ideal[0] + ideal[1])
+            length = float(np.sum(np.linalg.norm(np.diff(poly, axis=0), axis=1)))
+            spacing = max(spacing, 1.5 * math.sqrt(perimeter * length / max(len(pts), 1)))
         samples, _ = resample(poly, spacing)
         t, k = derivatives(samples, spacing)
         if pass_no == 0:

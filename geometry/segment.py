@@ -35,7 +35,11 @@ def bend_regions(cl: WireCenterline) -> list[tuple[int, int]]:
     inner = kap[cl.valid] if cl.valid.any() else kap
     thr = max(KAPPA_FLOOR, KAPPA_REL * float(np.percentile(inner, 99.5)))
     on = kap > thr
-    on[~cl.valid] = False
+    # only the rebuilt leg ends are no measurement; gaps inside are bridged by the spline
+    iv = np.flatnonzero(cl.valid)
+    if len(iv):
+        on[: iv[0]] = False
+        on[iv[-1] + 1:] = False
     edges = np.diff(np.r_[0, on.astype(int), 0])
     starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
     regions: list[list[int]] = []

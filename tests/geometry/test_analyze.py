@@ -1,0 +1,89 @@
+"""Accuracy of the scan analysis on synthetic scans (noise 0.01 mm, holes, partial end faces,
+fragments, random pose), as mesh files and as point-cloud files, against the issue's bounds.
+
+Truth: geometry.synth.true_features of the design the scan was swept from (not the analysis).
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from geometry import accuracy, synth
+from geometry.analyze import analyze_file
+
+TRIANGLES = 120_000
+_MESHES: dict[str, object] = {}
+
+
+def _mesh(name: str):
+    if name not in _MESHES:
+        els, wire = accuracy.CASES[name]
+        _MESHES[name] = synth.sweep_mesh(els, synth.scanned_wire(wire), target_triangles=TRIANGLES)
+    return _MESHES[name]
+
+
+def _scan_file(tmp_path, name: str, kind: str, seed: int):
+    result = synth.scan(_mesh(name), seed=seed, sigma_mm=0.01, holes=6, random_pose=True,
+                        point_cloud=kind != "stl", n_points=150_000, fragments=2)
+    path = synth.write_scan(result, tmp_path / f"{name}.{kind}")
+    return path, result
+
+
+@pytest.mark.parametrize("name", list(accuracy.CASES))
+@pytest.mark.parametrize("kind", ["stl", "ply"])
+def test_accuracy_within_bounds(tmp_path, name, kind):
+    els, wire = accuracy.CASES[name]
+    path, result = _scan_file(tmp_path, name, kind, seed=11)
+    a = analyze_file(path)
+    err = accuracy.compare(a, els, wire, result.pose)
+    assert accuracy.within_bounds(err) == [], err
+    # the wire as scanned (conductor + 2 x 0.1 coating)
+    assert err["wire_err_mm"] < 0.01
+    assert err["edge_radius_err_mm"] < 0.03
+    # the curvature integral is only a consistency check, but must agree roughly
+    for e in a.bends:
+        assert abs(e["bend_angle_integral_deg"] - e["angle_deg"]) < 1.0
+
+
+def test_reverse_gives_reversed_list(tmp_path):
+    path, _ = _scan_file(tmp_path, "spatial_4bend", "stl", seed=5)
+    fwd = analyze_file(path)
+    rev = analyze_file(path, reverse=True)
+    expect = synth.reverse_elements(fwd.elements)
+    assert [e["kind"] for e in rev.elements] == [e["kind"] for e in expect]
+    for m, t in zip(rev.elements, expect):
+        assert m.get("axis") == t.get("axis")
+        for key in ("length_mm", "angle_deg", "radius_mm", "twist_deg"):
+            if key in t:
+                assert m[key] == pytest.approx(t[key], abs=0.01), key
+        if "rotation_deg" in t:
+            assert accuracy._rot_diff(m["rotation_deg"], t["rotation_deg"]) < 0.05
+    assert np.allclose(rev.centerline_mm[0], fwd.centerline_mm[-1], atol=0.01)
+    assert np.allclose(rev.centerline_mm[-1], fwd.centerline_mm[0], atol=0.01)
+
+
+@pytest.mark.parametrize("kind", ["pcd", "xyz", "obj"])
+def test_other_formats(tmp_path, kind):
+    els, wire = accuracy.CASES["paper_3x60"]
+    result = synth.scan(_mesh("paper_3x60"), seed=2, sigma_mm=0.01, holes=4, random_pose=True,
+                        point_cloud=kind != "obj", n_points=80_000)
+    path = synth.write_scan(result, tmp_path / f"part.{kind}")
+    err = accuracy.compare(analyze_file(path), els, wire, result.pose)
+    assert accuracy.within_bounds(err) == [], err
+
+
+def test_to_dict_shape(tmp_path):
+    path, _ = _scan_file(tmp_path, "torsion_90", "stl", seed=3)
+    d = analyze_file(path).to_dict()
+    assert set(d) >= {"file", "seconds", "wire", "centerline_mm", "elements"}
+    assert set(d["wire"]) == {"width_mm", "height_mm", "edge_radius_mm"}
+    cl = np.asarray(d["centerline_mm"])
+    assert cl.ndim == 2 and cl.shape[1] == 3 and len(cl) > 100
+    assert len(d["curvature_per_mm"]) == len(cl)
+    kinds = [e["kind"] for e in d["elements"]]
+    assert kinds[0] == "S" and kinds[-1] == "S" and "T" in kinds
+    for e in d["elements"]:
+        need = {"S": {"length_mm"}, "B": {"angle_deg", "radius_mm", "centerline_radius_mm",
+                                         "axis", "rotation_deg"},
+                "T": {"twist_deg", "length_mm"}}[e["kind"]]
+        assert need <= set(e)

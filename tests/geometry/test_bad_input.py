@@ -1,0 +1,81 @@
+"""Files that are no hairpin: exit status 2, one line on stderr, {"error": ...} with --json."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import trimesh
+
+from geometry import accuracy, synth
+from hairpin_watch.cli import main
+
+
+def _wire_mesh():
+    els, wire = accuracy.CASES["paper_3x60"]
+    return synth.sweep_mesh(els, synth.scanned_wire(wire), target_triangles=30_000)
+
+
+def _make(kind: str, tmp_path):
+    p = tmp_path / f"{kind}.stl"
+    if kind == "empty":
+        p.write_bytes(b"")
+    elif kind == "corrupt":
+        p.write_bytes(np.random.default_rng(0).bytes(5000))
+    elif kind == "truncated":
+        data = _wire_mesh().export(file_type="stl")
+        p.write_bytes(data[: len(data) // 2])
+    elif kind == "cube":
+        trimesh.creation.box(extents=(20, 20, 20)).subdivide().subdivide().subdivide().export(p)
+    elif kind == "metres":
+        m = _wire_mesh()
+        m.apply_scale(0.001)
+        m.export(p)
+    elif kind == "two_wires":
+        a = _wire_mesh()
+        b = a.copy()
+        b.apply_translation((0.0, 0.0, 40.0))
+        trimesh.util.concatenate([a, b]).export(p)
+    elif kind == "wrong_suffix":
+        p = tmp_path / "part.txt"
+        p.write_text("hello")
+    elif kind == "obj_garbage":
+        p = tmp_path / "part.obj"
+        p.write_text("this is no obj\n")
+    return p
+
+
+KINDS = ["empty", "corrupt", "truncated", "cube", "metres", "two_wires", "wrong_suffix",
+         "obj_garbage"]
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_bad_file_exit_2_json(kind, tmp_path, capsys):
+    path = _make(kind, tmp_path)
+    rc = main(["analyze", str(path), "--json"])
+    out, err = capsys.readouterr()
+    assert rc == 2
+    msg = json.loads(out)["error"]
+    assert msg and "\n" not in msg
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_bad_file_subprocess_no_traceback(tmp_path):
+    path = _make("cube", tmp_path)
+    proc = subprocess.run([sys.executable, "-m", "hairpin_watch", "analyze", str(path)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
+
+
+def test_table_output(tmp_path, capsys):
+    els, wire = accuracy.CASES["spatial_4bend"]
+    mesh = synth.sweep_mesh(els, synth.scanned_wire(wire), target_triangles=60_000)
+    res = synth.scan(mesh, seed=1)
+    path = synth.write_scan(res, tmp_path / "part.stl")
+    assert main(["analyze", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "B_w small R" in out and "B_h large R" in out
+    assert out.count("\n") >= 10
