@@ -1,0 +1,91 @@
+"""Wall time of one closed-loop run (six parts of the paper's part) split into its stages.
+
+    .venv/bin/python benchmarks/loop.py [--parts 6] [--design samples/designs/paper_3x60.json]
+
+Stages, per part and in total, in one process (the daemon and the cell run them in two):
+- bend:     the FMU bends the part (machine effects on, part scatter)
+- scan:     the bent part swept into a mesh, scanned (noise, holes, pose) and written as STL
+- analysis: the STL file read and analysed by the geometry model, matched to the design
+            (the daemon's journal, recording and file moves are not in here: benchmarks/daemon.py)
+- control:  the run's mean deviation and the next program (metamodel inverse, paper eq. 1)
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--parts", type=int, default=6)
+    parser.add_argument("--design", default=str(REPO / "samples" / "designs" / "paper_3x60.json"))
+    args = parser.parse_args()
+
+    t_import = time.perf_counter()
+    from geometry.analyze import analyze_file
+    from hairpin_watch.control import control_step, first_step
+    from hairpin_watch.design import load_design
+    from hairpin_watch.matching import match_design
+    from hairpin_watch.program import operations
+    from hairpin_watch.process_model import inverse_for, load_metamodel
+    from plant_fmu.cell import VirtualCell, scan_bytes, bent_elements, scan_seed
+
+    design = load_design(args.design)
+    wire = {**design.wire, **design.material}
+    inverse = inverse_for(load_metamodel(), design, design.wire, design.material)
+
+    reference = np.array([b.angle_deg for b in design.bends])
+    step0 = first_step(reference, inverse)
+    import_s = time.perf_counter() - t_import
+
+    times = {"bend": [], "scan": [], "analysis": [], "control": []}
+    with tempfile.TemporaryDirectory() as tmp, \
+            VirtualCell(Path(tmp), design.elements, wire, parts_per_run=args.parts) as cell:
+        program = {"run": 0, "operations": operations(design, step0.bend_deg)}
+        cell.bend(program, 0)  # FMU load/instantiation is start-up, not a run's cost
+        deviations = []
+        for part in range(args.parts):
+            t0 = time.perf_counter()
+            true_wire, results = cell.bend(program, part)
+            t1 = time.perf_counter()
+            data = scan_bytes(bent_elements(design.elements, results, true_wire),
+                              true_wire, seed=scan_seed(0, 0, part))
+            path = Path(tmp) / f"part_run-0_{part}.stl"
+            path.write_bytes(data)
+            t2 = time.perf_counter()
+            analysis = analyze_file(path).to_dict()
+            match = match_design(analysis["elements"], design.elements)
+            deviations.append(match.deviation_deg)
+            t3 = time.perf_counter()
+            times["bend"].append(t1 - t0)
+            times["scan"].append(t2 - t1)
+            times["analysis"].append(t3 - t2)
+        t0 = time.perf_counter()
+        step1 = control_step(step0.target_deg, step0.bend_deg, np.mean(deviations, axis=0),
+                             inverse)
+        operations(design, step1.bend_deg)
+        times["control"].append(time.perf_counter() - t0)
+
+    total = sum(sum(v) for v in times.values())
+    print(f"one run of {args.parts} parts ({design.name}, {len(design.bends)} bends); "
+          f"start-up (imports, model, FMU) {import_s:.2f} s not counted")
+    print(f"{'stage':<10}{'total s':>10}{'per part s':>12}{'share':>8}")
+    for stage, values in times.items():
+        per = sum(values) / (args.parts if stage != "control" else 1)
+        print(f"{stage:<10}{sum(values):>10.3f}{per:>12.3f}{sum(values) / total:>8.0%}")
+    print(f"{'run':<10}{total:>10.3f}")
+    print("mean deviation of the run [deg]: "
+          + " ".join(f"{d:+.3f}" for d in np.mean(deviations, axis=0)))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
