@@ -169,7 +169,7 @@ class Metamodel:
         u_lo, u_hi = self.validity["bend_deg"]
         x[:, BEND] = 0.5 * (u_lo + u_hi)
         reasons = self._outside(x, (0, 1, 2, 3, 5, 6))
-        spec_ok = np.array([r is None for r in reasons])
+        spec_ok = np.array([r is None for r in reasons], dtype=bool)
         bad_target = ~np.isfinite(target)
         for i in np.flatnonzero(bad_target & spec_ok):
             reasons[i] = f"row {i}: non-finite target"

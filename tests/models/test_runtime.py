@@ -121,3 +121,9 @@ def test_runtime_path_does_not_import_torch():
             "print('torch' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_empty_batches(mm):
+    assert mm.predict(np.zeros((0, 7))).shape == (0,)
+    res = mm.inverse(np.zeros(0), np.zeros((0, 6)))
+    assert res.bend_deg.shape == (0,) and res.inside.dtype == bool and res.reason == []
