@@ -331,13 +331,14 @@ class Daemon:
         # file effects after the commit (replayed at start if we die here)
         if doc is not None:
             program.write_program(self.params, doc)
-        self._move(path, self.config.folder("archive"), sha)
+        archived = self._move(path, self.config.folder("archive"), sha)
         self.journal.mark_filed(scan_id)
         dev = ", ".join(f"{d:+.3f}" for d in match.deviation_deg)
         self._event("INFO", f"accepted {name} for run {run} ({match.direction}): deviation "
                     f"[{dev}] deg{note}", run=run)
         try:
-            self.recorder.scan(run=run, measurement=measurement, match=match, name=name)
+            self.recorder.scan(run=run, measurement=measurement, match=match, name=name,
+                               path=archived)
         except Exception:
             self.log.exception("recording the scan failed")
         if doc is not None:
@@ -395,11 +396,21 @@ class Daemon:
                        recovered=True)
 
     def _move(self, path: Path, folder: Path, sha: str) -> Path | None:
+        """Move a taken file out of the inbox: hard link + unlink on one file system. A rename
+        would give inotify an IN_MOVED_FROM, which watchdog holds back 0.5 s to pair it, and
+        its queue delivers nothing behind it meanwhile (the next scan would wait)."""
         target = _unique_target(folder, path.name, sha)
         try:
-            shutil.move(str(path), str(target))
+            os.link(path, target)
         except FileNotFoundError:
             return None
+        except OSError:  # another file system, or links not allowed: an ordinary move
+            try:
+                shutil.move(str(path), str(target))
+            except FileNotFoundError:
+                return None
+            return target
+        path.unlink(missing_ok=True)
         return target
 
     # the inbox -----------------------------------------------------------------------------
@@ -452,8 +463,8 @@ class Daemon:
                 if kind == "moved":
                     events.put(("moved", os.fsdecode(event.dest_path), now))
                     events.put(("deleted", os.fsdecode(event.src_path), now))
-                elif kind in ("created", "modified"):
-                    events.put(("changed", os.fsdecode(event.src_path), now))
+                elif kind in ("created", "modified", "opened"):
+                    events.put((kind, os.fsdecode(event.src_path), now))
                 elif kind == "closed":
                     events.put(("closed", os.fsdecode(event.src_path), now))
                 elif kind == "deleted":
@@ -495,25 +506,36 @@ class Daemon:
         return 0
 
     def _loop(self) -> None:
+        """Turn observer events into complete files, and process them oldest first.
+
+        A file is complete when (a) it was closed after writing (inotify IN_CLOSE_WRITE), or
+        renamed into the inbox, and no event followed for a short quiet time; or (b) with the
+        native observer, it was created without being opened (a rename or hard link from outside
+        the inbox shows as a bare IN_CREATE: a writer's open(O_CREAT) always adds IN_OPEN); or
+        (c) its size and mtime stayed unchanged for ``settle_s`` (the only rule for the polling
+        observer, which sees no opens and closes).
+        """
         w = self.config.watch
         settle_s = float(w["settle_s"])
-        quiet_s = min(0.1, settle_s)
+        quiet_s = min(0.05, settle_s)
+        native = w["observer"] == "native"
         rescan_every_s = max(30.0, 2 * settle_s)
-        # path -> [closed, last_event_t, (size, mtime_ns) or None, stable_since_t]
+        # path -> [state, last_event_t, (size, mtime_ns) or None, stable_since_t];
+        # state: "complete" (closed/moved in), "created" (no open seen yet), "writing"
         pending: dict[str, list[Any]] = {}
         last_rescan = time.monotonic()
 
-        def touch(p: str, closed: bool, t: float) -> None:
+        def touch(p: str, state: str, t: float) -> None:
             c = pending.get(p)
             if c is None:
-                pending[p] = [closed, t, None, t]
+                pending[p] = [state, t, None, t]
             else:
-                c[0], c[1] = closed, t
+                c[0], c[1] = state, t
 
         while not self._stop.is_set():
             batch: list[tuple[str, str | None, float]] = []
             try:
-                batch.append(self._events.get(timeout=0.05))
+                batch.append(self._events.get(timeout=0.02))
                 while True:
                     batch.append(self._events.get_nowait())
             except queue.Empty:
@@ -527,14 +549,20 @@ class Daemon:
                     continue
                 if kind == "deleted":
                     pending.pop(p, None)
-                else:  # a rename into the inbox is complete at once, like a close-after-write
-                    touch(p, kind in ("moved", "closed"), t)
+                elif kind in ("moved", "closed"):
+                    touch(p, "complete", t)
+                elif kind == "created" and native:
+                    touch(p, "created", t)
+                elif kind == "opened" and p not in pending:
+                    continue  # somebody reads a file we are not waiting for (or we do)
+                else:
+                    touch(p, "writing", t)
             now = time.monotonic()
             if now - last_rescan >= rescan_every_s:  # safety net for lost events
                 last_rescan = now
                 for f in self.inbox_files():
                     if str(f) not in pending:
-                        touch(str(f), False, now)
+                        touch(str(f), "writing", now)
             ready = []
             for p, c in list(pending.items()):
                 try:
@@ -545,7 +573,7 @@ class Daemon:
                 sig = (st.st_size, st.st_mtime_ns)
                 if sig != c[2]:
                     c[2], c[3] = sig, now
-                if (c[0] and now - c[1] >= quiet_s) or now - c[3] >= settle_s:
+                if (c[0] != "writing" and now - c[1] >= quiet_s) or now - c[3] >= settle_s:
                     ready.append((st.st_mtime_ns, Path(p).name, p))
             for _, _, p in sorted(ready):
                 pending.pop(p, None)

@@ -37,18 +37,46 @@ def decimate_mesh(vertices_mm: np.ndarray, faces: np.ndarray, cell_mm: float
     faces = np.asarray(faces, dtype=np.int64)
     if cell_mm <= 0 or len(faces) == 0:
         return vertices_mm, faces
-    keys = np.floor(vertices_mm / cell_mm).astype(np.int64)
-    _, cluster, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    cells = np.floor(vertices_mm / cell_mm).astype(np.int64)
+    cells -= cells.min(axis=0)
+    span = cells.max(axis=0) + 1
+    keys = (cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]   # 1-D: fast unique
+    _, cluster, counts = np.unique(keys, return_inverse=True, return_counts=True)
     cluster = cluster.reshape(-1)
     centres = np.zeros((len(counts), 3))
-    np.add.at(centres, cluster, vertices_mm)
+    for axis in range(3):
+        centres[:, axis] = np.bincount(cluster, weights=vertices_mm[:, axis],
+                                       minlength=len(counts))
     centres /= counts[:, None]
     f = cluster[faces]
     keep = (f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])
     f = f[keep]
-    if len(f):
-        f = np.unique(f, axis=0)
+    if len(f):  # drop faces that collapsed onto the same three clusters (either orientation)
+        s3 = np.sort(f, axis=1)
+        m = np.int64(len(counts))
+        _, first = np.unique((s3[:, 0] * m + s3[:, 1]) * m + s3[:, 2], return_index=True)
+        f = f[np.sort(first)]
     return centres.astype(np.float32), f.astype(np.uint32)
+
+
+def read_binary_stl(path: str | Path) -> tuple[np.ndarray, np.ndarray] | None:
+    """Triangle soup of a binary STL: vertices (3f, 3) float32 mm, faces (f, 3) — or None when the
+    file is no binary STL (ASCII STL, PLY, OBJ, clouds: the recording shows the points then).
+    numpy over the 50-byte records: ~10 ms for 170k triangles."""
+    path = Path(path)
+    if path.suffix.lower() != ".stl":
+        return None
+    with open(path, "rb") as f:
+        head = f.read(84)
+        if len(head) < 84:
+            return None
+        n = int(np.frombuffer(head[80:84], "<u4")[0])
+        if path.stat().st_size != 84 + 50 * n or n == 0:
+            return None  # ASCII, or not what it says
+        rec = np.fromfile(f, dtype=np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)),
+                                             ("a", "<u2")]), count=n)
+    vertices = rec["v"].reshape(-1, 3)
+    return vertices, np.arange(len(vertices), dtype=np.int64).reshape(-1, 3)
 
 
 def curvature_of(points_mm: np.ndarray) -> np.ndarray:
@@ -173,14 +201,19 @@ class Recorder:
             return
         rec.log("/log", rr.TextLog(text, level=getattr(rr.TextLogLevel, level, level)))
 
-    def scan(self, *, run: int, measurement: Any, match: Any, name: str) -> None:
-        """The geometry and the per-bend series of one accepted scan."""
+    def scan(self, *, run: int, measurement: Any, match: Any, name: str,
+             path: str | Path | None = None) -> None:
+        """The geometry and the per-bend series of one accepted scan (``path``: where the scan
+        file is now, to show its triangles; else the analysis' surface points are shown)."""
         import rerun as rr
 
         rec = self._stream(run)
         if rec is None:
             return
         v, f = measurement.vertices_mm, measurement.faces
+        soup = read_binary_stl(path) if path is not None and f is None else None
+        if soup is not None:
+            v, f = soup
         if v is not None and f is not None and len(f):
             dv, df = decimate_mesh(v, f, self.mesh_cell_mm)
             rec.log("/scan/mesh", rr.Mesh3D(vertex_positions=dv, triangle_indices=df,

@@ -21,19 +21,11 @@ PY = sys.executable
 
 def seams() -> dict[str, Any]:
     """Keyword arguments for Daemon(...): the real geometry model and metamodel."""
-    if os.environ.get("DEV_TRUTH"):  # DEV ONLY, removed before the final commit
-        sys.path.insert(0, "/tmp/dev")
-        import devseams
-
-        return {"measure": devseams.measure, "metamodel": devseams.DevMetamodel()}
     return {}
 
 
 def seams_code() -> str:
     """Python source that builds the same keyword arguments in a subprocess."""
-    if os.environ.get("DEV_TRUTH"):
-        return ("sys.path.insert(0, '/tmp/dev'); import devseams; "
-                "kw = {'measure': devseams.measure, 'metamodel': devseams.DevMetamodel()}")
     return "kw = {}"
 
 
@@ -66,7 +58,7 @@ def with_angles(elements: list[dict[str, Any]], angles_deg) -> list[dict[str, An
 
 
 def write_part(path: Path, angles_deg, *, design: Path = PAPER, seed: int = 0,
-               triangles: int | None = 20_000, reverse: bool = False) -> str:
+               triangles: int | None = 50_000) -> str:
     """Write a scan of the design bent to ``angles_deg``; returns its sha256."""
     from geometry import synth
 
@@ -78,18 +70,7 @@ def write_part(path: Path, angles_deg, *, design: Path = PAPER, seed: int = 0,
     tmp = path.with_name(f".{path.name}.tmp")
     synth.write_scan(result, tmp)
     os.replace(tmp, path)
-    sha = hashlib.sha256(path.read_bytes()).hexdigest()
-    _register(sha, synth.reverse_elements(elements) if reverse else elements)
-    return sha
-
-
-def _register(sha: str, elements) -> None:
-    reg = os.environ.get("DEV_TRUTH")
-    if reg:  # development stand-in only
-        sys.path.insert(0, "/tmp/dev")
-        import devseams
-
-        devseams.register(sha, elements)
+    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def wait_for(predicate, timeout_s: float = 30.0, step_s: float = 0.05):

@@ -153,7 +153,7 @@ def test_parts_per_run_mean_outlier_and_run_names(tmp_path):
         outs = []
         for i, angles in enumerate(parts):
             p = staging / f"p{i}-run-000000.stl"
-            write_part(p, angles, seed=20 + i, reverse=i == 1)
+            write_part(p, angles, seed=20 + i)
             outs.append(d.process_file(p))
         assert [o.program_run for o in outs] == [None, None, None, 1]
         late = staging / "late-run-000000.stl"
@@ -195,3 +195,29 @@ def test_restart_resumes_exactly(tmp_path):
     assert sorted(p1) == sorted(p2) == [0, 1, 2]
     for run in p1:
         assert comparable(p1[run]) | {"cell": ""} == comparable(p2[run]) | {"cell": ""}
+
+
+def test_a_part_measured_from_its_other_end_is_matched_in_reverse(tmp_path):
+    """The geometry model starts at the longer end leg; a design written from the shorter end
+    is measured backwards and must be matched in reverse, bend by bend."""
+    from geometry import synth
+
+    d = design_dict(SPATIAL)
+    d["name"] = "spatial-from-the-short-end"
+    d["elements"] = synth.reverse_elements(d["elements"])   # first leg 40 mm, last 50 mm
+    design = tmp_path / "backwards.json"
+    design.write_text(json.dumps(d))
+    cell = make_cell(tmp_path, design)
+    true_deg = np.array([30.4, 45.3, 74.6, 59.5])   # design order: 30, 45, 75, 60
+    with Daemon(cell, log_to_stderr=False, **seams()) as dmn:
+        scan = cell / "inbox" / "back.stl"
+        write_part(scan, true_deg, design=design, seed=50)
+        out = dmn.process_file(scan)
+    assert (out.status, out.program_run) == ("accepted", 1), out.reason
+    feats = json.loads(journal_rows(cell)[0]["features"])
+    assert feats["direction"] == "reverse"
+    np.testing.assert_allclose(feats["measured_deg"], true_deg, atol=ANGLE_TOL_DEG)
+    np.testing.assert_allclose(feats["deviation_deg"], np.array(feats["measured_deg"])
+                               - [30, 45, 75, 60], atol=1e-9)
+    doc = programs(cell)[1]
+    assert [op["axis"] for op in doc["operations"]] == ["w", "h", "w", "h"]

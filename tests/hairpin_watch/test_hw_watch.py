@@ -17,7 +17,7 @@ from hairpin_watch.program import validate_program
 from hwkit import REPO, Running, comparable, journal_rows, make_cell, programs, read_series, \
     read_texts, seams, start_daemon, wait_for, wait_started, write_part
 
-SMALL = 20_000   # triangles of the many-file scans
+SMALL = 50_000   # triangles of the many-file scans (the geometry model needs ~50k)
 
 
 def _accepted(cell, n):
