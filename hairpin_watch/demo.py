@@ -228,32 +228,44 @@ def format_table(results: list[WireResult]) -> str:
     return "\n".join(lines)
 
 
-def plot_convergence(results: list[WireResult], path: Path, bound_deg: float = 0.05) -> Path:
-    """PNG: deviation per BOP over runs, one panel per wire."""
+def plot_convergence(results: list[WireResult], path: Path, bound_deg: float = 0.05,
+                     batch_change_runs: list[int] = ()) -> Path:
+    """PNG: deviation per BOP over runs, one column per wire; the top row all runs, the bottom
+    row zoomed to the bound (runs after the first) so the controlled runs can be read. A dashed
+    line marks each run where the virtual cell changed the batch (unannounced to the daemon)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(results), figsize=(4.2 * len(results), 3.6), sharey=True,
-                             squeeze=False)
-    for ax, res in zip(axes[0], results):
+    fig, axes = plt.subplots(2, len(results), figsize=(max(6.5, 4.2 * len(results)), 6.4),
+                             sharey="row", squeeze=False, height_ratios=(3, 2))
+    markers = "osD^v<>p"
+    for col, res in enumerate(results):
         runs = sorted(res.measured_deviation_deg)
-        dev = np.array([res.measured_deviation_deg[r] for r in runs])
-        ax.axhspan(-bound_deg, bound_deg, color="tab:green", alpha=0.15, lw=0,
-                   label=f"±{bound_deg:g} deg")
-        ax.axhline(0.0, color="k", lw=0.8)
-        markers = "osD^v<>p"
-        for k in range(dev.shape[1] if dev.size else 0):  # shrinking markers: equal BOPs stay visible
-            ax.plot(runs, dev[:, k], marker=markers[k % len(markers)], ms=9 - 1.5 * (k % 4),
-                    lw=1.2, label=f"BOP {k + 1}")
-        ax.set_title(f"wire {res.wire} mm²")
-        ax.set_xlabel("run")
-        ax.set_xticks(runs)
-        ax.grid(alpha=0.3)
+        dev = np.array([res.measured_deviation_deg[r] for r in runs]).reshape(len(runs), -1)
+        for row, ax in enumerate(axes[:, col]):
+            ax.axhspan(-bound_deg, bound_deg, color="tab:green", alpha=0.15, lw=0,
+                       label=f"±{bound_deg:g} deg")
+            ax.axhline(0.0, color="k", lw=0.8)
+            for k, run in enumerate(batch_change_runs):
+                ax.axvline(run - 0.5, color="tab:red", ls="--", lw=1,
+                           label="batch change" if k == 0 else None)
+            for k in range(dev.shape[1]):  # shrinking markers: equal BOPs stay visible
+                ax.plot(runs, dev[:, k], marker=markers[k % len(markers)], ms=9 - 1.5 * (k % 4),
+                        lw=1.2, label=f"BOP {k + 1}")
+            ax.set_xticks(runs)
+            ax.grid(alpha=0.3)
+            if row == 0:
+                ax.set_title(f"wire {res.wire} mm²")
+            else:
+                ax.set_xlabel("run")
+                ax.set_xlim(min(runs[1:], default=0) - 0.3, max(runs) + 0.3)
+                ax.set_ylim(-3 * bound_deg, 3 * bound_deg)
     axes[0][0].set_ylabel("mean deviation (deg)")
+    axes[1][0].set_ylabel("zoom (deg)")
     axes[0][-1].legend(loc="lower right", fontsize=8)
-    fig.suptitle("hairpin-watch on the virtual cell: bend angle deviation per run")
+    fig.suptitle("hairpin-watch, virtual cell: mean bend angle deviation per run")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
@@ -281,12 +293,13 @@ def run_demo(folder: Path, *, runs: int, parts_per_run: int, design_path: Path =
              wires=PAPER_WIRES, batch_changes: list[str] | None = None, seed: int = 0,
              progress: Callable[[str], None] = print, run_timeout_s: float | None = None
              ) -> dict[str, Any]:
-    """The whole demo; returns the --json document plus ``results`` (WireResult list)."""
+    """The whole demo; returns the --json document plus ``results`` (WireResult list).
+    Wire i's virtual cell gets seed ``seed + i`` (each batch scatters in its own way)."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     timeout_s = run_timeout_s or 90.0 + 20.0 * parts_per_run
     results = []
-    for label, wire in wires:
+    for i, (label, wire) in enumerate(wires):
         if label is None:  # a design of its own: its own wire
             label = wire_label(json.loads(Path(design_path).read_text(encoding="utf-8"))["wire"])
         design_file = make_design(design_path, wire, folder / "designs" / f"design-{label}.json")
@@ -294,8 +307,11 @@ def run_demo(folder: Path, *, runs: int, parts_per_run: int, design_path: Path =
                  f"{parts_per_run} parts")
         results.append(run_wire(folder, label, design_file, runs=runs,
                                 parts_per_run=parts_per_run, batch_changes=batch_changes or [],
-                                seed=seed, progress=progress, run_timeout_s=timeout_s))
-    plot = plot_convergence(results, folder / "convergence.png")
+                                seed=seed + i, progress=progress, run_timeout_s=timeout_s))
+    from plant_fmu.cell import parse_batch_change
+
+    changed = sorted({parse_batch_change(c).run for c in batch_changes or []})
+    plot = plot_convergence(results, folder / "convergence.png", batch_change_runs=changed)
     recording = merge_recordings([r.recording for r in results], folder / "demo.rrd")
     return {
         "wires": [{"wire": r.wire,
