@@ -58,11 +58,19 @@ def first_program(design: Design, metamodel: Any, *, wire: dict[str, float] | No
                   material: dict[str, float] | None = None) -> Plan:
     """Invert the metamodel at the design's reference angles. A bend outside the metamodel's
     validity is flagged in ``inside``/``reasons`` (its bend_deg is clipped, not extrapolated)."""
+    wire = design.wire if wire is None else wire
+    material = design.material if material is None else material
     reference = np.array([b.angle_deg for b in design.bends], float)
     result = metamodel.inverse(reference, bend_specs(design, wire, material))
     bend = np.asarray(result.bend_deg, float)
+    inside = np.asarray(result.inside, bool).copy()
+    reasons = list(result.reason)
+    # coating / Swift eps0 and n are not inputs: a wire that differs there is outside as a whole
+    fixed = metamodel.check_fixed(wire, material) if hasattr(metamodel, "check_fixed") else None
+    if fixed:
+        inside[:] = False
+        reasons = [r or f"row {k}: {fixed}" for k, r in enumerate(reasons)]
     return Plan(reference_deg=reference, bend_deg=bend,
                 springback_deg=np.asarray(result.springback_deg, float),
                 residual_deg=np.asarray(result.residual_deg, float),
-                inside=np.asarray(result.inside, bool), reasons=list(result.reason),
-                operations=operations(design, bend))
+                inside=inside, reasons=reasons, operations=operations(design, bend))

@@ -44,6 +44,9 @@ RANGES = {
 }
 #: The edge radius stays this far below half the smaller side (a corner arc must leave a flat).
 EDGE_MARGIN_MM = 0.02
+#: wire parameters that are not inputs: the DoE runs at these (paper values); the metamodel is only
+#: valid for them (its card lists them, the runtime checks them)
+FIXED = {"coating_mm": 0.1, "swift_eps0": 0.002, "swift_n": 0.33}
 N_TRAIN, N_TEST = 864, 172
 SEED_TRAIN, SEED_TEST = 864, 172
 
@@ -87,7 +90,7 @@ def fmu_simulator(fmu_path: Path | None = None) -> tuple[Simulator, str, Callabl
 
     bender = Bender(fmu_path)
     # the parameters that are not DoE inputs stay at the paper's values (CONTRACTS.md)
-    bender.set_wire(coating_mm=0.1, swift_eps0=0.002, swift_n=0.33)
+    bender.set_wire(**FIXED)
     return bender.springback_deg, source_hash(), bender.close
 
 

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from models.doe import INPUTS, OUTPUT, RANGES, UNITS, EDGE_MARGIN_MM
+from models.doe import EDGE_MARGIN_MM, FIXED, INPUTS, OUTPUT, RANGES, UNITS
 
 INPUT_NAME = "x"
 OUTPUT_NAME = OUTPUT
@@ -72,6 +72,7 @@ def model_card(*, onnx_path: Path, result, linear: dict, metrics: dict, data: di
                            f"0.5 * min(width_mm, height_mm) - {EDGE_MARGIN_MM})",
                            "axis 'w' bends: width_mm and height_mm swapped before the call"],
         "edge_margin_mm": EDGE_MARGIN_MM,
+        "fixed_parameters": dict(FIXED),
         "architecture": "7 -> 32 softsign -> 5 sigmoid -> 1 (paper sect. 4.2)",
         "scaling": ("in graph: z = (log(x) - mean) / std; springback_deg = bend_deg * "
                     "exp(ratio_mean + ratio_std * net(z))" if result.model.log_inputs

@@ -13,6 +13,7 @@ reason for a bend whose spec is outside or whose target needs a bending paramete
 """
 from __future__ import annotations
 
+import hashlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -82,6 +83,8 @@ class Metamodel:
         self.validity: dict[str, tuple[float, float]] = {
             k: (float(v[0]), float(v[1])) for k, v in card["validity"].items()}
         self.edge_margin_mm = float(card.get("edge_margin_mm", 0.0))
+        #: wire/material parameters the model was trained at (not inputs): coating, eps0, n
+        self.fixed: dict[str, float] = {k: float(v) for k, v in card.get("fixed_parameters", {}).items()}
         self._low = np.array([self.validity[k][0] for k in INPUTS])
         self._high = np.array([self.validity[k][1] for k in INPUTS])
         self._slack = RANGE_SLACK * (self._high - self._low)
@@ -101,7 +104,22 @@ class Metamodel:
             raise MetamodelError(f"model card not found: {card_path}") from None
         except json.JSONDecodeError as exc:
             raise MetamodelError(f"{card_path}: not valid JSON ({exc.msg})") from None
+        digest = hashlib.sha256(onnx_path.read_bytes()).hexdigest()
+        if card.get("onnx_sha256") not in (None, digest):
+            raise MetamodelError(f"{card_path} describes another ONNX file than {onnx_path.name} "
+                                 "(sha256 differs)")
         return cls(onnx_path, card)
+
+    def check_fixed(self, wire: Mapping[str, float],
+                    material: Mapping[str, float]) -> str | None:
+        """None when the wire's coating and the material's Swift eps0 and n (not inputs of the
+        metamodel) are the values it was trained at, else the reason (a one-line message)."""
+        given = {**dict(wire), **dict(material)}
+        for key, value in self.fixed.items():
+            if key in given and not np.isclose(float(given[key]), value, rtol=1e-6, atol=1e-9):
+                return (f"{key} {float(given[key]):g} differs from the metamodel's {value:g} "
+                        f"(not an input; retrain for it)")
+        return None
 
     # -- validity -------------------------------------------------------------------------
     def edge_radius_max_mm(self, width_mm: np.ndarray, height_mm: np.ndarray) -> np.ndarray:

@@ -75,3 +75,12 @@ def test_plan_table_lists_every_bend(capsys):
     lines = capsys.readouterr().out.strip().splitlines()
     assert len(lines) == 2 + 4
     assert lines[3].split()[1] == "w"
+
+
+def test_a_wire_with_another_swift_exponent_is_flagged(tmp_path, capsys):
+    design = json.loads((SAMPLES / "paper_3x60.json").read_text())
+    design["material"]["swift_n"] = 0.45
+    path = tmp_path / "other_n.json"
+    path.write_text(json.dumps(design))
+    assert main(["plan", str(path), "--json"]) == 2
+    assert "swift_n 0.45 differs" in json.loads(capsys.readouterr().out)["error"]

@@ -97,7 +97,11 @@ def test_bad_shapes_and_missing_files(mm, tmp_path):
     with pytest.raises(MetamodelError, match="not found"):
         Metamodel.load(tmp_path / "missing.onnx")
     (tmp_path / "bad.onnx").write_bytes(b"not an onnx file")
-    (tmp_path / "bad.json").write_text(Metamodel.load().path.with_suffix(".json").read_text())
+    import json
+
+    card = json.loads(Metamodel.load().path.with_suffix(".json").read_text())
+    del card["onnx_sha256"]
+    (tmp_path / "bad.json").write_text(json.dumps(card))
     with pytest.raises(MetamodelError, match="cannot load"):
         Metamodel.load(tmp_path / "bad.onnx")
 
@@ -127,3 +131,28 @@ def test_empty_batches(mm):
     assert mm.predict(np.zeros((0, 7))).shape == (0,)
     res = mm.inverse(np.zeros(0), np.zeros((0, 6)))
     assert res.bend_deg.shape == (0,) and res.inside.dtype == bool and res.reason == []
+
+
+def test_wire_parameters_that_are_not_inputs_are_checked(mm):
+    wire = {"width_mm": 4.5, "height_mm": 2.36, "edge_radius_mm": 0.7, "coating_mm": 0.1}
+    material = {"youngs_modulus_gpa": 95.0, "swift_k_mpa": 450.0, "swift_eps0": 0.002,
+                "swift_n": 0.33}
+    assert mm.check_fixed(wire, material) is None
+    assert "swift_n 0.4 differs" in mm.check_fixed(wire, {**material, "swift_n": 0.4})
+    assert "coating_mm 0.2 differs" in mm.check_fixed({**wire, "coating_mm": 0.2}, material)
+
+
+def test_a_card_of_another_onnx_file_is_refused(tmp_path):
+    import json
+    import shutil
+
+    from models.runtime import DEFAULT_ONNX
+
+    shutil.copy(DEFAULT_ONNX, tmp_path / "m.onnx")
+    card = json.loads(DEFAULT_ONNX.with_suffix(".json").read_text())
+    (tmp_path / "m.json").write_text(json.dumps(card))
+    assert Metamodel.load(tmp_path / "m.onnx").predict([[4.5, 2.36, 0.7, 4.0, 60.0, 88.0, 441.0]]) > 0
+    card["onnx_sha256"] = "0" * 64
+    (tmp_path / "m.json").write_text(json.dumps(card))
+    with pytest.raises(MetamodelError, match="another ONNX file"):
+        Metamodel.load(tmp_path / "m.onnx")
