@@ -4,11 +4,17 @@ The only module of the package that imports torch. The network is the paper's:
 7 -> 32 softsign -> 5 sigmoid -> 1; Adam with learning rate 0.01, batch size 2, up to 1000 epochs,
 early stopping on a validation split of the training set (the best epoch's weights are kept).
 
-Scaling lives inside the module (and so inside the exported ONNX graph): inputs are standardized
-with the training set's mean and standard deviation, and the network predicts the springback
-*ratio* springback/bend_deg, standardized, which the graph multiplies back by bend_deg. Springback
-is nearly proportional to the bending angle (the arc keeps its length), so the ratio is a much
-smoother target over the DoE than the springback itself.
+Scaling lives inside the module (and so inside the exported ONNX graph): the inputs are
+log-transformed and standardized with the fitting split's mean and standard deviation, and the
+network predicts the log of the springback *ratio* springback/bend_deg, standardized; the graph
+multiplies exp(ratio) back by bend_deg. Springback is nearly proportional to the bending angle
+(the arc keeps its length) and nearly a power law in the section, radius, E and K, so the log ratio
+is a far smoother target over the DoE than the springback itself (stand-in experiments: test MAE
+0.009 deg with plain standardization, 0.004 deg with the logs, same network and budget).
+
+Speed: batch size 2 means ~350 optimizer steps per epoch. Autograd + torch.optim.Adam cost ~0.6-0.9
+ms per step here; :class:`_FastAdam` (hand-written backward, torch's Adam update on one flat tensor,
+checked against autograd + torch.optim.Adam in the tests) ~0.14 ms, so 1000 epochs take ~50 s.
 """
 from __future__ import annotations
 
