@@ -144,10 +144,11 @@ def train_ann(x: np.ndarray, y: np.ndarray, *, seed: int = 0, epochs: int = 1000
               progress: bool = True, threads: int = 1) -> TrainResult:
     """Train the paper's network on x (n, 7) physical, y (n,) springback_deg (> 0).
 
-    Early stopping: stop after ``patience`` epochs without a better validation MAE; keep the best.
-    The learning rate starts at the paper's 0.01 and is halved when the validation loss has not
-    improved for ``lr_patience`` epochs (batch-size-2 Adam at a fixed 0.01 rattles around the
-    minimum). Deterministic for a seed (single thread).
+    Validation: a seeded ``val_fraction`` of the training set (not the test set). Early stopping:
+    stop after ``patience`` epochs without a better validation MAE (deg); keep the best epoch's
+    weights. The learning rate starts at the paper's 0.01 and is halved when the validation MAE
+    has not improved for ``lr_patience`` epochs (batch-size-2 Adam at a fixed 0.01 rattles around
+    the minimum at ~0.01-0.02 deg). Deterministic for a seed (single thread).
     """
     from tqdm import tqdm
 
