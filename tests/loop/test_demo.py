@@ -36,3 +36,22 @@ def test_demo_json_quick(tmp_path):
     assert sum("run" in line and "mean deviation" in line for line in done.stderr.splitlines()) == 6
     # every wire's processes were stopped: their logs end with a clean exit of the daemon
     assert (folder / "convergence.png").exists()
+
+
+def test_a_dead_daemon_is_named_with_its_last_log_line(tmp_path):
+    import pytest
+
+    from hairpin_watch import demo
+    from hairpin_watch.errors import UserError
+
+    # a real daemon process on a folder that is no cell folder: it exits with status 2 at once
+    daemon = demo.Child("daemon", ["watch", str(tmp_path / "nocell")], tmp_path / "daemon.log")
+    daemon.start()
+    try:
+        with pytest.raises(UserError) as info:
+            demo.wait_for_program(tmp_path / "nocell", 0, [daemon], timeout_s=60)
+    finally:
+        daemon.stop()
+    message = str(info.value)
+    assert "daemon exited with status 2" in message and "no cell folder" in message
+    assert "\n" not in message
