@@ -94,8 +94,10 @@ def analyze_points(points: np.ndarray, *, name: str = "points", reverse: bool = 
         raise ScanError(f"{name}: too few surface points left after dropping fragments")
     stages["clean"] = time.perf_counter() - tic
     tic = time.perf_counter()
-    cl = centerline_from_points(pts, name=name)
+    sub: dict[str, float] = {}
+    cl = centerline_from_points(pts, name=name, stages=sub)
     stages["centerline"] = time.perf_counter() - tic
+    stages.update({f"centerline.{k}": v for k, v in sub.items()})
     _plausible(cl, name)
     tic = time.perf_counter()
     elems, _ = _elements_of(cl)

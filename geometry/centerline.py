@@ -27,8 +27,8 @@ from geometry.errors import ScanError
 from geometry.section import box_poses, fit_ideal_section, fit_poses, rr_distance
 
 #: refinement schedule: (section spacing mm, surface samples used); exponentially denser
-SCHEDULE = ((2.0, 12_000), (1.0, 25_000), (0.5, 50_000), (0.25, 400_000))
-END_TRIM_MM = 1.0
+SCHEDULE = ((2.0, 10_000), (1.0, 16_000), (0.5, 40_000), (0.25, 400_000))
+END_TRIM_MM = 2.0
 END_FIT_MM = 6.0
 SMOOTH_MM = 1.2
 DEBUG = False  # prints per-pass figures
@@ -224,14 +224,27 @@ def _line_fit(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return c, d
 
 
-def _end_position(points: np.ndarray, anchor: np.ndarray, d: np.ndarray, reach_mm: float
+def _end_position(points: np.ndarray, anchor: np.ndarray, d: np.ndarray, reach_mm: float,
+                  aw: np.ndarray | None = None, ideal: tuple[float, float, float] | None = None
                   ) -> float | None:
-    """How far beyond anchor along d (unit, outward) the surface samples near the line go, mm."""
+    """How far beyond anchor along d (unit, outward) the wire's surface samples go, mm.
+
+    With the section (aw (3,) width axis, ideal (hw, hh, r)) only samples on or inside the
+    wire's contour count, so a fragment beside the end cannot lengthen the leg.
+    """
     rel = points - anchor
     proj = rel @ d
     near = (proj > -3.0) & (proj < 15.0)
-    radial = np.linalg.norm(rel[near] - proj[near, None] * d, axis=1)
-    pr = proj[near][radial < reach_mm]
+    rel, proj = rel[near], proj[near]
+    lat = rel - proj[:, None] * d
+    if aw is not None and ideal is not None:
+        aw = aw - np.dot(aw, d) * d
+        aw /= np.linalg.norm(aw)
+        ah = np.cross(d, aw)
+        sd = rr_distance(np.stack([lat @ aw, lat @ ah], 1), *ideal)[0]
+        pr = proj[sd < 0.08]
+    else:
+        pr = proj[np.linalg.norm(lat, axis=1) < reach_mm]
     if len(pr) < 20:
         return None
     return float(np.quantile(pr, 0.998))
@@ -264,8 +277,17 @@ def _leg_end(seq: np.ndarray, pts: np.ndarray, reach: float) -> np.ndarray:
 
 # --------------------------------------------------------------------------- steps 3-9
 def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
-           schedule: tuple[tuple[float, int], ...] = SCHEDULE) -> WireCenterline:
-    """Refine the guess (k, 3) against the surface samples (m, 3) -> :class:`WireCenterline`."""
+           schedule: tuple[tuple[float, int], ...] = SCHEDULE,
+           stages: dict[str, float] | None = None) -> WireCenterline:
+    """Refine the guess (k, 3) against the surface samples (m, 3) -> :class:`WireCenterline`.
+
+    stages: if given, wall seconds per refinement pass are added ("pass_<spacing>") and for
+    the final spline/end reconstruction ("spline").
+    """
+    import time
+
+    stages = {} if stages is None else stages
+    tic = time.perf_counter()
     rng = np.random.default_rng(12345)
     perm = rng.permutation(len(points))
     alive = np.ones(len(points), bool)     # False: off the wire's surface (fragments, strays)
@@ -306,6 +328,8 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
             prev_aw = (samples, np.cos(theta)[:, None] * e1 + np.sin(theta)[:, None] * e2)
             poly = np.concatenate([_leg_end(vc[::-1], pts, math.hypot(hw0, hh0) + 0.5)[None], vc,
                                    _leg_end(vc, pts, math.hypot(hw0, hh0) + 0.5)[None]])
+            stages[f"pass_{spacing:g}mm"] = time.perf_counter() - tic
+            tic = time.perf_counter()
             continue
         if ideal is None:
             center, theta, ext, cnt = box_poses(uv, sec, n_sec)
@@ -336,21 +360,26 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
             start = ideal
             # the start is good to ~0.05 mm now: points far off the contour never get weight
             center, theta, rms, nin = fit_poses(uv, sec, n_sec, *ideal, np.zeros((n_sec, 2)), theta0,
-                                                clips_mm=(0.3, 0.2, 0.12, 0.08, 0.06))
+                                                iterations=5, clips_mm=(0.3, 0.15, 0.08, 0.06))
             sel = slice(None)
-        # step 6: the ideal section from all points in their sections' frames
-        cs, sn = np.cos(theta)[sec], np.sin(theta)[sec]
-        dd = uv - center[sec]
-        q = np.stack([cs * dd[:, 0] + sn * dd[:, 1], -sn * dd[:, 0] + cs * dd[:, 1]], 1)
-        hw, hh, r, srms = fit_ideal_section(q[sel], *start)
-        if hh > hw:                    # width is the larger side
-            hw, hh = hh, hw
-            theta = theta + 0.5 * np.pi
-        ideal = (hw, hh, r)
-        if DEBUG:
-            print('ideal', start, '->', ideal, srms)
-        center, theta, rms, nin = fit_poses(uv, sec, n_sec, hw, hh, r, center, theta,
-                                            iterations=4, clips_mm=(0.15, 0.08, 0.06))
+        if pass_no == 1 or pass_no == len(schedule) - 1:
+            # step 6: the ideal section from all points in their sections' frames
+            cs, sn = np.cos(theta)[sec], np.sin(theta)[sec]
+            dd = uv - center[sec]
+            q = np.stack([cs * dd[:, 0] + sn * dd[:, 1], -sn * dd[:, 0] + cs * dd[:, 1]], 1)
+            final = pass_no > 1
+            hw, hh, r, srms = fit_ideal_section(q[sel], *start, iterations=8 if final else 12,
+                                                max_points=30_000 if final else 40_000)
+            if hh > hw:                    # width is the larger side
+                hw, hh = hh, hw
+                theta = theta + 0.5 * np.pi
+            ideal = (hw, hh, r)
+            if DEBUG:
+                print('ideal', start, '->', ideal, srms)
+            center, theta, rms, nin = fit_poses(uv, sec, n_sec, hw, hh, r, center, theta,
+                                                iterations=2 if final else 4,
+                                                clips_mm=(0.06,) if final else (0.15, 0.08, 0.06))
+        hw, hh, r = ideal
         # points well off their section's contour are no wire surface: drop them for good
         cs, sn = np.cos(theta)[sec], np.sin(theta)[sec]
         dd = uv - center[sec]
@@ -373,10 +402,11 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
         # a center off the smooth course of its neighbours is a bad cut (few points, strays)
         iv = np.flatnonzero(valid)
         if len(iv) > 15:
-            win = min(max(int(round(2.0 / spacing)) * 2 + 1, 7), (len(iv) // 2) * 2 - 1)
-            sm = savgol_filter(centers[iv], win, 2, axis=0, mode="interp")
+            # cubic over ~1.5 mm: follows arcs and their ends to ~0.01 mm
+            win = min(max(int(round(0.75 / spacing)) * 2 + 1, 7), (len(iv) // 2) * 2 - 1)
+            sm = savgol_filter(centers[iv], win, 3, axis=0, mode="interp")
             dev = np.linalg.norm(centers[iv] - sm, axis=1)
-            lim = max(5.0 * float(np.median(dev)), 0.3 if pass_no == 1 else 0.02)
+            lim = max(6.0 * float(np.median(dev)), 0.3 if pass_no == 1 else 0.04)
             valid[iv[dev > lim]] = False
         aw3 = np.cos(theta)[:, None] * e1 + np.sin(theta)[:, None] * e2
         prev_aw = (samples, aw3)
@@ -384,15 +414,21 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
         # step 9 (each pass): the legs' ends from the tangent line and where the samples stop
         reach = math.hypot(ideal[0], ideal[1]) + 0.3
         ends = []
+        awv = aw3[valid]
         for side in (0, 1):
             seq = vc if side == 1 else vc[::-1]
             arcv = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(seq, axis=0), axis=1))]
-            tail = seq[arcv >= arcv[-1] - END_FIT_MM]
+            # the leg's tangent from cuts clear of the end face
+            tail = seq[(arcv >= arcv[-1] - END_FIT_MM - END_TRIM_MM) & (arcv <= arcv[-1] - END_TRIM_MM)]
+            if len(tail) < 4:
+                tail = seq[arcv >= arcv[-1] - END_FIT_MM]
             c0, d = _line_fit(tail)
             anchor = c0 + np.dot(tail[-1] - c0, d) * d
-            ext = _end_position(pts, anchor, d, reach)
+            ext = _end_position(pts, anchor, d, reach, awv[-1] if side == 1 else awv[0], ideal)
             ends.append(anchor + max(ext or 0.0, 0.0) * d)
         poly = np.concatenate([ends[0][None], vc, ends[1][None]])
+        stages[f"pass_{schedule[pass_no][0]:g}mm"] = time.perf_counter() - tic
+        tic = time.perf_counter()
     # final: drop sections within END_TRIM_MM of the ends, rebuild the ends from the tangents
     arc_s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(samples, axis=0), axis=1))]
     arc_v = arc_s[valid]
@@ -426,6 +462,7 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
     th = np.arctan2(np.sum(aw * e2, 1), np.sum(aw * e1, 1))
     th = np.unwrap(2.0 * th) / 2.0
     arc = arc_u
+    stages["spline_ends"] = time.perf_counter() - tic
     hw, hh, r = ideal
     return WireCenterline(points_mm=out_pts, arc_mm=arc, tangents=t, a_w=aw, a_h=np.cross(t, aw),
                           e1=e1, e2=e2, theta_rad=th, curvature=k, valid=out_valid,
@@ -470,7 +507,13 @@ def derivatives_nonuniform(points: np.ndarray, smooth_mm: float = SMOOTH_MM
     return derivatives(points, spacing, smooth_mm)
 
 
-def centerline_from_points(points: np.ndarray, name: str = "scan") -> WireCenterline:
-    """Steps 2 to 9 for cleaned surface samples (m, 3) mm."""
+def centerline_from_points(points: np.ndarray, name: str = "scan",
+                           stages: dict[str, float] | None = None) -> WireCenterline:
+    """Steps 2 to 9 for cleaned surface samples (m, 3) mm; stages collects wall seconds."""
+    import time
+
+    stages = {} if stages is None else stages
+    tic = time.perf_counter()
     guess = initial_guess(points, name=name)
-    return refine(points, guess, name=name)
+    stages["graph_guess"] = time.perf_counter() - tic
+    return refine(points, guess, name=name, stages=stages)

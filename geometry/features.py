@@ -54,8 +54,10 @@ def straight_lines(cl: WireCenterline, regs: list[Region]) -> list[Line]:
     for r in regs:
         if r.kind != "S":
             continue
-        lo = s[r.i0] + (FIT_MARGIN_MM if r.i0 > 0 else 0.0)
-        hi = s[r.i1] - (FIT_MARGIN_MM if r.i1 < len(s) - 1 else 0.0)
+        # leg ends: skip the last measured millimetre too (end-face cuts)
+        iv = np.flatnonzero(cl.valid)
+        lo = s[r.i0] + FIT_MARGIN_MM if r.i0 > 0 else s[iv[0]] + 1.0
+        hi = s[r.i1] - FIT_MARGIN_MM if r.i1 < len(s) - 1 else s[iv[-1]] - 1.0
         sel = np.flatnonzero((s >= lo) & (s <= hi) & cl.valid)
         if len(sel) < 5 or s[sel[-1]] - s[sel[0]] < MIN_LINE_MM:
             # a very short straight: take what there is between the bends

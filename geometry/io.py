@@ -67,9 +67,13 @@ def _is_binary_stl(data: bytes) -> bool:
 
 def _dedupe_corners(corners: np.ndarray) -> np.ndarray:
     """(3 n, 3) triangle corners -> unique vertices (shared corners are bit-identical in STL)."""
-    key = np.ascontiguousarray(corners.astype(np.float32)).view(np.dtype((np.void, 12))).ravel()
-    _, first = np.unique(key, return_index=True)
-    return corners[np.sort(first)]
+    bits = np.ascontiguousarray(corners.astype(np.float32)).view(np.uint32).astype(np.uint64)
+    # one 64-bit key per vertex, sorted as integers (a collision merely drops one sample)
+    key = (bits[:, 0] << np.uint64(32)) ^ (bits[:, 1] << np.uint64(11)) ^ \
+        (bits[:, 2] * np.uint64(0x9E3779B97F4A7C15))
+    srt = np.argsort(key)
+    ks = key[srt]
+    return corners[srt[np.r_[True, ks[1:] != ks[:-1]]]]
 
 
 def _trimesh_points(path: Path) -> tuple[np.ndarray, int, str]:

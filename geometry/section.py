@@ -127,7 +127,8 @@ def _group_extrema(x: np.ndarray, sec: np.ndarray, n_sec: int) -> tuple[np.ndarr
 
 
 def fit_ideal_section(q: np.ndarray, hw0: float, hh0: float, r0: float, clip_mm: float = 0.06,
-                      max_points: int = 40_000) -> tuple[float, float, float, float]:
+                      max_points: int = 40_000, iterations: int = 12
+                      ) -> tuple[float, float, float, float]:
     """Ideal rounded rectangle for points q (m, 2) already in their sections' rectangle frames.
 
     Gauss-Newton on (hw, hh, r) with Tukey weights, from the start (hw0, hh0, r0) (percentiles of
@@ -137,7 +138,7 @@ def fit_ideal_section(q: np.ndarray, hw0: float, hh0: float, r0: float, clip_mm:
         q = q[np.linspace(0, len(q) - 1, max_points).astype(int)]
     a = np.abs(q)
     p = np.array([hw0, hh0, min(r0, 0.95 * min(hw0, hh0))], dtype=float)
-    for it in range(12):
+    for it in range(iterations):
         hw, hh, r = p
         dx = a[:, 0] - (hw - r)
         dy = a[:, 1] - (hh - r)

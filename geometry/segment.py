@@ -20,6 +20,7 @@ MERGE_MM = 0.6
 MIN_BEND_DEG = 1.5
 MIN_TWIST_DEG = 3.0
 TWIST_RATE_MIN = 0.5       # deg/mm
+END_GUARD_MM = 3.0
 
 
 @dataclass
@@ -50,7 +51,11 @@ def bend_regions(cl: WireCenterline) -> list[tuple[int, int]]:
             regions.append([a, b])
     ds = np.gradient(cl.arc_mm)
     out = []
+    lo_mm = cl.arc_mm[iv[0]] + END_GUARD_MM if len(iv) else 0.0
+    hi_mm = cl.arc_mm[iv[-1]] - END_GUARD_MM if len(iv) else cl.arc_mm[-1]
     for a, b in regions:
+        if cl.arc_mm[b] < lo_mm or cl.arc_mm[a] > hi_mm:
+            continue          # a leg end: its last cuts see the end face, no bend can be there
         turn_deg = np.degrees(np.sum(kap[a:b + 1] * ds[a:b + 1]))
         if turn_deg >= MIN_BEND_DEG:
             out.append((int(a), int(b)))
