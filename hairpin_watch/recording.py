@@ -19,7 +19,7 @@ from __future__ import annotations
 import json
 from datetime import date, datetime, timezone
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -123,7 +123,8 @@ class Recorder:
     """Writes the cell's recording. One thread (the daemon's) uses it."""
 
     def __init__(self, folder: str | Path, cell: str, *, mesh_cell_mm: float = 0.6,
-                 enabled: bool = True):
+                 enabled: bool = True, today: Callable[[], date] = date.today):
+        self.today = today    # the local calendar day; a new day starts a new recording
         self.folder = Path(folder)
         self.cell = cell
         self.mesh_cell_mm = float(mesh_cell_mm)
@@ -166,6 +167,7 @@ class Recorder:
             k += 1
         self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=rid, send_properties=False)
         self.rec.save(path, default_blueprint=self.blueprint())
+        self.rec.log("/cell", rr.TextDocument(f"cell {self.cell}, recording {rid}"), static=True)
         self.day, self.path = day, path
 
     def _stream(self, run: int | None):
@@ -173,7 +175,7 @@ class Recorder:
         if not self.enabled:
             return None
         now = datetime.now(timezone.utc)
-        today = datetime.now().date()
+        today = self.today()
         if self.rec is None or today != self.day:
             self._open(today)
         self.rec.set_time("wall_time", timestamp=now)

@@ -10,7 +10,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 
 REPO = Path(__file__).resolve().parents[2]
 DESIGNS = REPO / "samples" / "designs"
@@ -22,11 +21,6 @@ PY = sys.executable
 def seams() -> dict[str, Any]:
     """Keyword arguments for Daemon(...): the real geometry model and metamodel."""
     return {}
-
-
-def seams_code() -> str:
-    """Python source that builds the same keyword arguments in a subprocess."""
-    return "kw = {}"
 
 
 def make_cell(root: Path, design: Path = PAPER, *, parts_per_run: int = 1, observer: str = "native",
@@ -111,12 +105,10 @@ def comparable(doc: dict[str, Any]) -> dict[str, Any]:
 
 
 def start_daemon(cell: Path, log: Path) -> subprocess.Popen:
-    """The daemon's run() in a subprocess (SIGTERM/SIGKILL-able)."""
-    code = (f"import sys\n{seams_code()}\nfrom hairpin_watch.daemon import Daemon\n"
-            f"sys.exit(Daemon({str(cell)!r}, **kw).run())\n")
-    env = dict(os.environ)
-    return subprocess.Popen([PY, "-c", code], stdout=open(log, "wb"), stderr=subprocess.STDOUT,
-                            env=env, cwd=str(REPO))
+    """``hairpin-watch watch CELL`` as a process (SIGTERM/SIGKILL-able)."""
+    with open(log, "wb") as out:
+        return subprocess.Popen([PY, "-m", "hairpin_watch", "watch", str(cell)], stdout=out,
+                                stderr=subprocess.STDOUT, cwd=str(REPO))
 
 
 def wait_started(cell: Path, timeout_s: float = 60.0) -> None:

@@ -211,7 +211,7 @@ def test_a_part_measured_from_its_other_end_is_matched_in_reverse(tmp_path):
     true_deg = np.array([30.4, 45.3, 74.6, 59.5])   # design order: 30, 45, 75, 60
     with Daemon(cell, log_to_stderr=False, **seams()) as dmn:
         scan = cell / "inbox" / "back.stl"
-        write_part(scan, true_deg, design=design, seed=50)
+        write_part(scan, true_deg, design=design, seed=50, triangles=100_000)
         out = dmn.process_file(scan)
     assert (out.status, out.program_run) == ("accepted", 1), out.reason
     feats = json.loads(journal_rows(cell)[0]["features"])

@@ -12,7 +12,7 @@ from hairpin_watch.design import load_design
 from hairpin_watch.errors import UserError
 from hairpin_watch.journal import Journal
 
-from hwkit import PAPER, SPATIAL, design_dict
+from hwkit import PAPER, REPO, SPATIAL, design_dict
 
 
 # --------------------------------------------------------------------------------- config
@@ -184,3 +184,40 @@ def test_atomic_write_readers_never_see_a_part(tmp_path):
     assert written.stat().st_ino == before
     program.write_program(tmp_path, _doc(6) | {"run": 5})
     assert written.stat().st_ino != before  # other content: replaced by a rename
+
+
+# ------------------------------------------------------------------------------ recording
+def test_recorder_one_recording_per_day_and_decimation(tmp_path):
+    import subprocess
+    from datetime import date
+
+    from hairpin_watch.recording import Recorder, decimate_mesh
+
+    days = iter([date(2026, 12, 13)] * 2 + [date(2026, 12, 14)] * 2)
+    rec = Recorder(tmp_path, "c9", today=lambda: next(days))
+    rec.event("first", run=0)
+    rec.event("second", run=0)
+    rec.event("after midnight", run=1)
+    rec.event("more", run=1)
+    rec.close()
+    rrds = sorted(tmp_path.glob("*.rrd"))
+    assert [p.name for p in rrds] == ["c9-2026-12-13.rrd", "c9-2026-12-14.rrd"]
+    for path, day in zip(rrds, ("2026-12-13", "2026-12-14")):
+        bin_ = REPO / ".venv" / "bin" / "rerun"
+        assert subprocess.run([bin_, "rrd", "verify", path], capture_output=True).returncode == 0
+        printed = subprocess.run([bin_, "rrd", "print", path], capture_output=True,
+                                 text=True).stdout
+        assert f'"c9-{day}"' in printed and "Blueprint" in printed
+    again = Recorder(tmp_path, "c9", today=lambda: date(2026, 12, 14))  # a restart that day
+    again.event("restarted")
+    again.close()
+    assert (tmp_path / "c9-2026-12-14.1.rrd").is_file()
+    # decimation: a 1 mm grid of a unit-spaced surface keeps its area roughly, drops duplicates
+    import trimesh
+
+    box = trimesh.creation.box(extents=(40, 10, 4)).subdivide().subdivide().subdivide()
+    soup_v = box.vertices[box.faces].reshape(-1, 3)
+    soup_f = np.arange(len(soup_v)).reshape(-1, 3)
+    v, f = decimate_mesh(soup_v, soup_f, 1.0)
+    assert len(v) < len(soup_v) / 3 and 0 < len(f) <= len(box.faces)
+    assert trimesh.Trimesh(v, f).area == pytest.approx(box.area, rel=0.1)

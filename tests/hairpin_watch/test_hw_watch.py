@@ -10,6 +10,7 @@ import subprocess
 import time
 
 import numpy as np
+import pytest
 
 from hairpin_watch.daemon import Daemon
 from hairpin_watch.program import validate_program
@@ -133,6 +134,7 @@ def test_polling_observer(tmp_path):
     assert [(r["name"], r["sha256"], r["status"]) for r in rows] == [("p.stl", sha, "accepted")]
 
 
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")
 def test_kill9_mid_scan_then_restart_loses_nothing_and_counts_nothing_twice(tmp_path):
     staging = tmp_path / "s"
     staging.mkdir()
@@ -177,6 +179,14 @@ def test_kill9_mid_scan_then_restart_loses_nothing_and_counts_nothing_twice(tmp_
         assert comparable(got[run]) | {"cell": ""} == comparable(want[run]) | {"cell": ""}
     assert json.loads((cell / "params" / "next.json").read_text())["run"] == 4
     assert sorted(p.name for p in (cell / "archive").iterdir()) == names
+    # the killed process's recording has no footer but reads; the restart wrote a second file
+    # of the same recording id
+    day = time.strftime("%Y-%m-%d")
+    rrds = sorted((cell / "recordings").glob("*.rrd"))
+    assert [p.name for p in rrds] == [f"killed-{day}.1.rrd", f"killed-{day}.rrd"]
+    series = read_series(rrds)
+    runs_seen = sorted({r for r, _ in series["/metrics/bend_0/measured_deg"]})
+    assert runs_seen == [0, 1, 2, 3]          # every accepted scan is in one of the two files
 
 
 def test_sigterm_leaves_a_verified_recording_with_the_series(tmp_path):
