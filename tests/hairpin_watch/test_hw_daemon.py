@@ -221,3 +221,34 @@ def test_a_part_measured_from_its_other_end_is_matched_in_reverse(tmp_path):
                                - [30, 45, 75, 60], atol=1e-9)
     doc = programs(cell)[1]
     assert [op["axis"] for op in doc["operations"]] == ["w", "h", "w", "h"]
+
+
+def test_gain_dead_band_and_the_validity_range_in_the_daemon(tmp_path):
+    """cell.toml's gain and dead band act on the targets; a bend whose inverse leaves the
+    metamodel's validity keeps the reference (run 0) with an alarm in the program and the log."""
+    d = design_dict(PAPER)
+    d["elements"][5]["angle_deg"] = 89.5     # third bend: u would exceed 90 deg
+    design = tmp_path / "steep.json"
+    design.write_text(json.dumps(d))
+    cell = make_cell(tmp_path, design, control={"gain": 0.5, "dead_band_deg": 0.25})
+    with Daemon(cell, log_to_stderr=False, **seams()) as dmn:
+        run0 = programs(cell)[0]
+        c0 = run0["control"]
+        assert [c["inside_validity"] for c in c0] == [True, True, False]
+        assert run0["operations"][2]["bend_deg"] == 89.5 and c0[2]["residual_deg"] is None
+        assert len(run0["alarms"]) == 1 and "bend 2" in run0["alarms"][0]
+        scan = cell / "inbox" / "s.stl"
+        write_part(scan, [59.2, 59.9, 89.0], design=design, seed=60)
+        assert dmn.process_file(scan).program_run == 1
+    doc = programs(cell)[1]
+    dev = np.array([c["deviation_deg"] for c in doc["control"]])
+    want = 60.0 - 0.5 * np.where(np.abs(dev) <= 0.25, 0.0, dev)
+    np.testing.assert_allclose([c["target_deg"] for c in doc["control"]][:2], want[:2], atol=1e-6)
+    assert abs(dev[0]) > 0.25 and abs(dev[1]) <= 0.25  # one bend moves, one is in the band
+    assert doc["operations"][1]["bend_deg"] == run0["operations"][1]["bend_deg"]
+    np.testing.assert_allclose(doc["operations"][0]["bend_deg"], expected_bend_deg(
+        [want[0], 60, 60], design)[0], atol=1e-5)
+    c2 = doc["control"][2]   # held: no silent extrapolation, no wind-up
+    assert (c2["inside_validity"], c2["target_deg"], doc["operations"][2]["bend_deg"]) == \
+        (False, 89.5, 89.5)
+    assert "alarm: bend 2" in (cell / "hairpin-watch.log").read_text()
