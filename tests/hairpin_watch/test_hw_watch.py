@@ -230,3 +230,27 @@ def test_sigterm_leaves_a_verified_recording_with_the_series(tmp_path):
     assert any("rejected bad.stl" in t for t in texts)
     assert any("accepted r2.stl" in t for t in texts)
     assert any("stopped" in t for t in texts)
+
+
+def test_sigint_during_a_scan_finishes_it_then_exits_0(tmp_path):
+    cell = make_cell(tmp_path, name="intr")
+    staging = tmp_path / "s"
+    staging.mkdir()
+    write_part(staging / "x1.stl", [59.4, 59.6, 59.5], seed=12, triangles=170_000)
+    write_part(staging / "x2.stl", [59.4, 59.6, 59.5], seed=13)
+    log = cell / "hairpin-watch.log"
+    proc = start_daemon(cell, tmp_path / "out.txt")
+    try:
+        wait_started(cell)
+        os.replace(staging / "x1.stl", cell / "inbox" / "x1.stl")
+        wait_for(lambda: "scan x1.stl taken" in log.read_text(), timeout_s=60, step_s=0.002)
+        os.replace(staging / "x2.stl", cell / "inbox" / "x2.stl")
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(60) == 0
+    finally:
+        proc.kill()
+    rows = journal_rows(cell)
+    assert [(r["name"], r["status"]) for r in rows] == [("x1.stl", "accepted")]
+    assert (cell / "params" / "run-000001.json").is_file()
+    assert (cell / "inbox" / "x2.stl").is_file()       # not started: waits for the next start
+    assert "stopped" in log.read_text().splitlines()[-1]
