@@ -118,6 +118,23 @@ class WireResult:
     measured_deviation_deg: dict[int, list[float]] = field(default_factory=dict)
     true_deviation_deg: dict[int, list[float]] = field(default_factory=dict)
     recording: Path | None = None
+    scan_error_deg: np.ndarray | None = None  # (parts, bends) measured - FMU final angle
+
+
+def scan_errors(cell_dir: Path) -> np.ndarray:
+    """(parts, bends) deg: what the daemon measured on each accepted scan minus what the FMU
+    really bent (the cell's truth log), matched by file name: the geometry model's error."""
+    from hairpin_watch.journal import Journal
+    from plant_fmu.cell import read_truth
+
+    truth = {r["file"]: np.asarray(r["final_angle_deg"]) for r in read_truth(cell_dir)}
+    errors = []
+    with Journal(Path(cell_dir) / "journal.sqlite") as journal:
+        for row in journal.scans(status="accepted"):
+            features = json.loads(row["features"] or "{}")
+            if row["name"] in truth and features.get("measured_deg") is not None:
+                errors.append(np.asarray(features["measured_deg"]) - truth[row["name"]])
+    return np.array(errors)
 
 
 def control_deviation(program: dict[str, Any]) -> list[float] | None:
@@ -141,6 +158,14 @@ def wait_for_program(cell_dir: Path, run: int, children: list[Child], timeout_s:
                 return json.loads(path.read_text(encoding="utf-8"))
             except json.JSONDecodeError:  # never expected (atomic writes); read again
                 pass
+        rejected = sorted((Path(cell_dir) / "rejected").glob("*.error.json"))
+        if rejected:  # the cell makes exactly parts_per_run parts: this run can never complete
+            try:
+                reason = json.loads(rejected[0].read_text(encoding="utf-8")).get("reason")
+            except (OSError, json.JSONDecodeError):
+                reason = None
+            raise UserError(f"the daemon rejected the virtual cell's scan "
+                            f"{rejected[0].name[:-len('.error.json')]}: {reason or 'see ' + str(rejected[0])}")
         for child in children:
             code = child.proc.poll() if child.proc else None
             if code is not None and (code != 0 or child.name == "daemon"):
@@ -149,7 +174,7 @@ def wait_for_program(cell_dir: Path, run: int, children: list[Child], timeout_s:
                                 f"{child.tail(1) or '(empty)'}")
         if time.monotonic() - start > timeout_s:
             raise UserError(f"no program for run {run} in {cell_dir / 'params'} after "
-                            f"{timeout_s:g} s (logs: {children[0].log_path.parent})")
+                            f"{timeout_s:g} s (logs: {children[0].log_path.parent if children else cell_dir})")
         time.sleep(0.1)
 
 
@@ -206,6 +231,10 @@ def run_wire(folder: Path, label: str, design_file: Path, *, runs: int, parts_pe
         codes = {child.name: child.stop() for child in reversed(children)}
     if codes.get("daemon") not in (0, None):
         progress(f"{label}: warning: the daemon exited with status {codes['daemon']} on SIGTERM")
+    try:
+        result.scan_error_deg = scan_errors(cell_dir)
+    except Exception:  # a diagnostic only: the journal's layout is the daemon's business
+        result.scan_error_deg = None
     recordings = sorted((cell_dir / "recordings").glob("*.rrd"))
     result.recording = recordings[-1] if recordings else None
     return result
@@ -225,6 +254,11 @@ def format_table(results: list[WireResult]) -> str:
             truth = res.true_deviation_deg.get(run, [])
             lines.append(f"  {run:>3} " + "".join(f" {d:+8.3f}" for d in dev) + "   | "
                          + " ".join(f"{d:+.3f}" for d in truth))
+        err = res.scan_error_deg
+        if err is not None and err.size:
+            lines.append(f"  scan vs FMU, {len(err)} parts: mean {err.mean():+.4f} deg, "
+                         f"rms {np.sqrt(np.mean(err ** 2)):.4f} deg, max |.| "
+                         f"{np.abs(err).max():.4f} deg")
     return "\n".join(lines)
 
 

@@ -55,3 +55,19 @@ def test_a_dead_daemon_is_named_with_its_last_log_line(tmp_path):
     message = str(info.value)
     assert "daemon exited with status 2" in message and "no cell folder" in message
     assert "\n" not in message
+
+
+def test_a_rejected_scan_stops_the_wait_with_its_reason(tmp_path):
+    import json
+
+    import pytest
+
+    from hairpin_watch import demo
+    from hairpin_watch.errors import UserError
+
+    # what the daemon leaves for a rejected scan (issue 5): the file and <name>.error.json
+    (tmp_path / "rejected").mkdir()
+    (tmp_path / "rejected" / "p_run-0_1.stl.error.json").write_text(
+        json.dumps({"file": "p_run-0_1.stl", "reason": "another part: 5 elements"}))
+    with pytest.raises(UserError, match=r"rejected .*p_run-0_1\.stl: another part: 5 elements"):
+        demo.wait_for_program(tmp_path, 0, [], timeout_s=30)
