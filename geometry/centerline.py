@@ -362,7 +362,7 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
             center, theta, rms, nin = fit_poses(uv, sec, n_sec, *ideal, np.zeros((n_sec, 2)), theta0,
                                                 iterations=5, clips_mm=(0.3, 0.15, 0.08, 0.06))
             sel = slice(None)
-        if pass_no == 1 or pass_no == len(schedule) - 1:
+        if True:  # every pass: the section also converges while the centerline does
             # step 6: the ideal section from all points in their sections' frames
             cs, sn = np.cos(theta)[sec], np.sin(theta)[sec]
             dd = uv - center[sec]
@@ -403,7 +403,7 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
         iv = np.flatnonzero(valid)
         if len(iv) > 15:
             # cubic over ~1.5 mm: follows arcs and their ends to ~0.01 mm
-            win = min(max(int(round(0.75 / spacing)) * 2 + 1, 7), (len(iv) // 2) * 2 - 1)
+            win = min(max(int(round(0.75 / spacing)) * 2 + 1, 5), (len(iv) // 2) * 2 - 1)
             sm = savgol_filter(centers[iv], win, 3, axis=0, mode="interp")
             dev = np.linalg.norm(centers[iv] - sm, axis=1)
             lim = max(6.0 * float(np.median(dev)), 0.3 if pass_no == 1 else 0.04)
@@ -436,6 +436,8 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
     first_ok = np.searchsorted(arc_s, _arc_of(samples, ends[0]) + END_TRIM_MM)
     last_ok = np.searchsorted(arc_s, _arc_of(samples, ends[1]) - END_TRIM_MM)
     keep = keep[(keep >= first_ok) & (keep <= last_ok)]
+    if DEBUG:
+        print("trim", first_ok, last_ok, len(samples), valid.sum(), arc_s[-1], ends)
     del arc_v
     meas = centers[keep]
     full, measured = _rebuild_ends(meas, ends, spacing)
@@ -455,6 +457,8 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
     arc_m = arc_f[measured]
     inside = (arc_u >= arc_m[0] - 1e-9) & (arc_u <= arc_m[-1] + 1e-9)
     out_valid = (dist < 0.6 * spacing) & inside
+    if DEBUG:
+        print("final", len(meas), len(out_pts), spacing, np.percentile(dist, [10, 50, 90]), inside.mean())
     out_rms = np.where(out_valid, rms[keep][j], np.nan)
     aw = prev_aw[1][keep][j]
     aw = aw - np.sum(aw * t, 1, keepdims=True) * t

@@ -88,29 +88,49 @@ def fit_poses(uv: np.ndarray, sec: np.ndarray, n_sec: int, hw: float, hh: float,
 
 def box_poses(uv: np.ndarray, sec: np.ndarray, n_sec: int
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Principal-axis bounding box of every section (first guess, before the ideal section).
+    """Minimum-area bounding box of every section (first guess, before the ideal section).
 
-    Returns (center (n_sec, 2) mm, theta (n_sec,) rad of the major axis, extent (n_sec, 2) mm
-    (major, minor), count (n_sec,) int).
+    The box angle is searched coarse (5 deg) then fine (0.5 deg); a rounded rectangle's
+    minimum-area box is aligned with its axes, also when it is nearly square (where principal
+    axes are ill-defined). Returns (center (n_sec, 2) mm, theta (n_sec,) rad of the longer box
+    side, extent (n_sec, 2) mm (longer, shorter), count (n_sec,) int).
     """
-    cnt = np.bincount(sec, minlength=n_sec).astype(float)
-    nn = np.maximum(cnt, 1.0)
-    mu = np.stack([np.bincount(sec, weights=uv[:, k], minlength=n_sec) for k in range(2)], 1) / nn[:, None]
-    d = uv - mu[sec]
-    sxx = np.bincount(sec, weights=d[:, 0] ** 2, minlength=n_sec) / nn
-    syy = np.bincount(sec, weights=d[:, 1] ** 2, minlength=n_sec) / nn
-    sxy = np.bincount(sec, weights=d[:, 0] * d[:, 1], minlength=n_sec) / nn
-    th = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
-    cs, sn = np.cos(th)[sec], np.sin(th)[sec]
-    a = cs * d[:, 0] + sn * d[:, 1]
-    b = -sn * d[:, 0] + cs * d[:, 1]
-    amax, amin = _group_extrema(a, sec, n_sec)
-    bmax, bmin = _group_extrema(b, sec, n_sec)
-    mid_a, mid_b = 0.5 * (amax + amin), 0.5 * (bmax + bmin)
-    cs1, sn1 = np.cos(th), np.sin(th)
-    center = mu + np.stack([cs1 * mid_a - sn1 * mid_b, sn1 * mid_a + cs1 * mid_b], axis=1)
-    extent = np.stack([amax - amin, bmax - bmin], axis=1)
-    return center, th, extent, cnt.astype(int)
+    cnt = np.bincount(sec, minlength=n_sec)
+    order = np.argsort(sec, kind="stable")
+    u, v, ss = uv[order, 0], uv[order, 1], sec[order]
+    starts = np.flatnonzero(np.r_[True, ss[1:] != ss[:-1]]) if len(ss) else np.zeros(0, int)
+    ids = ss[starts]
+
+    def extents(ang: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """ang (k, n_groups) -> max/min of a and b per angle and group, each (k, n_groups)."""
+        ca, sa = np.cos(ang)[:, ss_g], np.sin(ang)[:, ss_g]
+        a = ca * u + sa * v
+        b = -sa * u + ca * v
+        return (np.maximum.reduceat(a, starts, axis=1), np.minimum.reduceat(a, starts, axis=1),
+                np.maximum.reduceat(b, starts, axis=1), np.minimum.reduceat(b, starts, axis=1))
+
+    ss_g = np.repeat(np.arange(len(starts)), np.diff(np.r_[starts, len(ss)]))
+    best = np.zeros(len(starts))
+    for step, span in ((np.radians(5.0), np.pi / 2), (np.radians(0.5), np.radians(5.0))):
+        k = int(round(span / step))
+        offs = (np.arange(k) - (0 if span == np.pi / 2 else k // 2)) * step
+        ang = best[None, :] + offs[:, None]
+        amax, amin, bmax, bmin = extents(ang)
+        area = (amax - amin) * (bmax - bmin)
+        best = ang[np.argmin(area, axis=0), np.arange(len(starts))]
+    amax, amin, bmax, bmin = (x[0] for x in extents(best[None, :]))
+    ea, eb = amax - amin, bmax - bmin
+    ma, mb = 0.5 * (amax + amin), 0.5 * (bmax + bmin)
+    swap = eb > ea                      # theta along the longer side
+    th_g = np.where(swap, best + 0.5 * np.pi, best)
+    c, s_ = np.cos(best), np.sin(best)
+    center = np.zeros((n_sec, 2))
+    theta = np.zeros(n_sec)
+    extent = np.zeros((n_sec, 2))
+    center[ids] = np.stack([c * ma - s_ * mb, s_ * ma + c * mb], axis=1)
+    theta[ids] = th_g
+    extent[ids] = np.stack([np.maximum(ea, eb), np.minimum(ea, eb)], axis=1)
+    return center, theta, extent, cnt
 
 
 def _group_extrema(x: np.ndarray, sec: np.ndarray, n_sec: int) -> tuple[np.ndarray, np.ndarray]:
