@@ -163,6 +163,11 @@ class Daemon:
                                 f"{self.config.journal_path.name}")
             self._issue_run0()
         else:
+            last = json.loads(runs[-1]["program"])
+            if last["part"] != self.design.name or len(last["operations"]) != len(self.design.bends):
+                raise UserError(f"{self.config.design_path.name} is no longer the design the "
+                                f"journal's programs were made for (part {last['part']}, "
+                                f"{len(last['operations'])} bends); start a new cell folder")
             for row in runs:  # idempotent: only a missing or partial file is rewritten
                 program.write_program(self.params, json.loads(row["program"]), make_next=False)
             program.write_program(self.params, json.loads(runs[-1]["program"]))
@@ -241,7 +246,12 @@ class Daemon:
                     name=name, sha256=sha, status="duplicate", run=first["run"],
                     duplicate_of=first["id"],
                     error=f"same content as {first['name']} ({first['status']})")
-            self._move(path, self.config.folder("archive"), sha)
+            reason = f"same content as {first['name']} ({first['status']})"
+            if first["status"] == "rejected":  # bad content stays with the rejects
+                self._move_rejected(path, name, sha, "duplicate", f"{reason}: {first['error']}",
+                                    scan_id)
+            else:
+                self._move(path, self.config.folder("archive"), sha)
             self.journal.mark_filed(scan_id)
             out = Outcome(name, sha, "duplicate", run=first["run"],
                           reason=f"same content as {first['name']} ({first['status']})")

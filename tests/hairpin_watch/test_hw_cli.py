@@ -62,6 +62,14 @@ def test_watch_refuses_programs_the_journal_does_not_know(tmp_path):
     assert done.returncode == 2 and "journal does not know" in done.stderr
 
 
+def test_watch_refuses_a_changed_design(tmp_path):
+    cell = make_cell(tmp_path)
+    hw("watch", cell, "--once")
+    shutil.copy(SPATIAL, cell / "design.json")
+    done = hw("watch", cell, "--once", check=False)
+    assert done.returncode == 2 and "no longer the design" in done.stderr
+
+
 def test_design_from_a_cad_stl(tmp_path):
     """init --design part.stl: the reference elements come from the geometry model."""
     from geometry import synth

@@ -140,8 +140,16 @@ def test_same_content_twice_has_one_effect(tmp_path):
     assert (first.status, first.program_run) == ("accepted", 1)
     assert second.status == "duplicate" and "a.stl" in second.reason
     assert third.status == "duplicate"
+    with Daemon(cell, log_to_stderr=False, **seams()) as d:  # a bad file twice: rejected twice
+        (staging / "bad.stl").write_bytes(b"solid nothing\nendsolid\n")
+        shutil.copy(staging / "bad.stl", staging / "bad-again.stl")
+        assert d.process_file(staging / "bad.stl").status == "rejected"
+        assert d.process_file(staging / "bad-again.stl").status == "duplicate"
+    report = json.loads((cell / "rejected" / "bad-again.stl.error.json").read_text())
+    assert report["kind"] == "duplicate" and report["reason"].startswith("same content as bad.stl")
     assert sorted(programs(cell)) == [0, 1]
-    assert [r["status"] for r in journal_rows(cell)] == ["accepted", "duplicate", "duplicate"]
+    assert [r["status"] for r in journal_rows(cell)] == ["accepted", "duplicate", "duplicate",
+                                                         "rejected", "duplicate"]
 
 
 def test_parts_per_run_mean_outlier_and_run_names(tmp_path):
