@@ -119,6 +119,8 @@ class WireResult:
     true_deviation_deg: dict[int, list[float]] = field(default_factory=dict)
     recording: Path | None = None
     scan_error_deg: np.ndarray | None = None  # (parts, bends) measured - FMU final angle
+    part: str = ""
+    edge_radius_mm: float | None = None
 
 
 def scan_errors(cell_dir: Path) -> np.ndarray:
@@ -202,7 +204,9 @@ def run_wire(folder: Path, label: str, design_file: Path, *, runs: int, parts_pe
                  "--parts-per-run", str(parts_per_run)])
     design = json.loads(design_file.read_text(encoding="utf-8"))
     result = WireResult(label, cell_dir,
-                        [e["angle_deg"] for e in design["elements"] if e["kind"] == "B"])
+                        [e["angle_deg"] for e in design["elements"] if e["kind"] == "B"],
+                        part=str(design.get("name", "")),
+                        edge_radius_mm=design["wire"].get("edge_radius_mm"))
     logs = folder / "logs"
     daemon = Child("daemon", ["watch", str(cell_dir)], logs / f"daemon-{label}.log")
     cell_argv = ["cell", str(cell_dir), "--runs", str(runs), "--seed", str(seed),
@@ -247,7 +251,9 @@ def format_table(results: list[WireResult]) -> str:
     lines = []
     for res in results:
         n = len(res.reference_deg)
-        lines.append(f"wire {res.wire} (reference {', '.join(f'{w:g}' for w in res.reference_deg)} deg)")
+        edge = f" r{res.edge_radius_mm:g}" if res.edge_radius_mm is not None else ""
+        lines.append(f"{res.part} on wire {res.wire}{edge} mm: mean deviation per BOP, deg "
+                     f"(reference {', '.join(f'{w:g}' for w in res.reference_deg)} deg)")
         head = "  run " + "".join(f"  BOP {k + 1:>2} " for k in range(n)) + "  |  FMU truth per BOP"
         lines.append(head)
         for run, dev in sorted(res.measured_deviation_deg.items()):
