@@ -338,6 +338,9 @@ def run_demo(folder: Path, *, runs: int, parts_per_run: int, design_path: Path =
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     timeout_s = run_timeout_s or 90.0 + 20.0 * parts_per_run
+    used = sorted(p.name for p in folder.glob("cell-*"))
+    if used:  # a daemon would resume the old cell's runs instead of starting at run 0
+        raise UserError(f"{folder} already holds a demo ({used[0]}); give a new or empty --folder")
     results = []
     for i, (label, wire) in enumerate(wires):
         if label is None:  # a design of its own: its own wire
