@@ -30,6 +30,7 @@ from geometry.section import box_poses, fit_ideal_section, fit_poses, rr_distanc
 SCHEDULE = ((2.0, 10_000), (1.0, 16_000), (0.5, 40_000), (0.25, 400_000))
 END_TRIM_MM = 2.0
 END_FIT_MM = 6.0
+END_DEV_MM = 0.015
 SMOOTH_MM = 1.2
 DEBUG = False  # prints per-pass figures
 
@@ -384,15 +385,21 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
         cs, sn = np.cos(theta)[sec], np.sin(theta)[sec]
         dd = uv - center[sec]
         q = np.stack([cs * dd[:, 0] + sn * dd[:, 1], -sn * dd[:, 0] + cs * dd[:, 1]], 1)
-        off = np.abs(rr_distance(q, hw, hh, r)[0]) > (0.6 if pass_no == 1 else 0.2)
+        res_all = rr_distance(q, hw, hh, r)[0]
+        off = np.abs(res_all) > (0.6 if pass_no == 1 else 0.2)
         alive[gidx[used[off]]] = False
+        # a cut through an end face sees points inside the contour: no section
+        deep = np.bincount(sec, weights=(res_all < -0.1).astype(float), minlength=n_sec)
+        deep_frac = deep / np.maximum(np.bincount(sec, minlength=n_sec), 1)
         # step 4: the cut must enclose the previous centroid (the sample itself), enough inliers
         cs, sn = np.cos(theta), np.sin(theta)
         q0 = np.stack([-(cs * center[:, 0] + sn * center[:, 1]),
                        -(-sn * center[:, 0] + cs * center[:, 1])], 1)
         inside = rr_distance(q0, *ideal)[0] < -0.1
         med = np.median(nin[nin > 0]) if np.any(nin > 0) else 0
-        valid = inside & (nin >= max(8, 0.3 * med)) & (rms < 0.08)
+        valid = inside & (nin >= max(8, 0.3 * med)) & (rms < 0.08) & (deep_frac < 0.05)
+        if DEBUG:
+            globals()["_LAST"] = dict(samples=samples, center=center, nin=nin, rms=rms, deep=deep_frac, valid=valid.copy(), cnt=np.bincount(sec, minlength=n_sec))
         if DEBUG:
             print('pass', spacing, 'ideal', ideal, 'rms med', np.median(rms), 'valid', valid.sum(), n_sec,
                   'shift', np.median(np.linalg.norm(center, axis=1)))
@@ -415,17 +422,15 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
         reach = math.hypot(ideal[0], ideal[1]) + 0.3
         ends = []
         awv = aw3[valid]
+        kept = []
         for side in (0, 1):
             seq = vc if side == 1 else vc[::-1]
-            arcv = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(seq, axis=0), axis=1))]
-            # the leg's tangent from cuts clear of the end face
-            tail = seq[(arcv >= arcv[-1] - END_FIT_MM - END_TRIM_MM) & (arcv <= arcv[-1] - END_TRIM_MM)]
-            if len(tail) < 4:
-                tail = seq[arcv >= arcv[-1] - END_FIT_MM]
-            c0, d = _line_fit(tail)
-            anchor = c0 + np.dot(tail[-1] - c0, d) * d
+            n_keep, c0, d = _trim_leg_end(seq)
+            kept.append(n_keep)
+            anchor = c0 + np.dot(seq[n_keep - 1] - c0, d) * d
             ext = _end_position(pts, anchor, d, reach, awv[-1] if side == 1 else awv[0], ideal)
             ends.append(anchor + max(ext or 0.0, 0.0) * d)
+        vc = vc[len(vc) - kept[0]: kept[1]]
         poly = np.concatenate([ends[0][None], vc, ends[1][None]])
         stages[f"pass_{schedule[pass_no][0]:g}mm"] = time.perf_counter() - tic
         tic = time.perf_counter()
@@ -440,7 +445,10 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
         print("trim", first_ok, last_ok, len(samples), valid.sum(), arc_s[-1], ends)
     del arc_v
     meas = centers[keep]
-    full, measured = _rebuild_ends(meas, ends, spacing)
+    full, measured, lo, hi = _rebuild_ends(meas, ends, spacing)
+    keep, meas = keep[lo:hi], meas[lo:hi]
+    if DEBUG:
+        globals()["_FULL"] = (full, measured, ends, meas)
     # step 8: a cubic spline through the centers (and rebuilt ends), sampled uniformly
     from scipy.interpolate import make_interp_spline
 
@@ -480,27 +488,48 @@ def _arc_of(samples: np.ndarray, p: np.ndarray) -> float:
     return float(np.sum(np.linalg.norm(np.diff(samples[: i + 1], axis=0), axis=1)))
 
 
+def _trim_leg_end(seq: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
+    """Poor cuts at a leg's end (step 9): seq (m, 3) ordered toward the end.
+
+    The leg's line is fitted 5..11 mm from the end (clear of end face and scan edge); the end
+    points off that line by more than END_DEV_MM within 5 mm of the end are dropped.
+    Returns (number of points kept, line center (3,), unit direction (3,) toward the end).
+    """
+    arcv = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(seq, axis=0), axis=1))]
+    ae = arcv[-1] - arcv
+    zone = (ae >= 5.0) & (ae <= 11.0)
+    if zone.sum() < 6:
+        zone = ae <= END_FIT_MM
+    c0, d = _line_fit(seq[zone])
+    rel = seq - c0
+    dev = np.linalg.norm(rel - np.outer(rel @ d, d), axis=1)
+    bad = (dev > END_DEV_MM) & (ae < 5.0)
+    keep = len(seq) if not bad.any() else int(np.flatnonzero(bad)[0])
+    return max(keep, int(np.sum(ae >= 5.0))), c0, d
+
+
 def _rebuild_ends(meas: np.ndarray, ends: list[np.ndarray], spacing: float
-                  ) -> tuple[np.ndarray, np.ndarray]:
+                  ) -> tuple[np.ndarray, np.ndarray, int, int]:
     """Measured centers (m, 3) + leg ends extrapolated along the end tangents (step 9).
 
-    Returns (points (k, 3), measured (k,) bool).
+    Returns (points (k, 3), measured (k,) bool, lo, hi): meas[lo:hi] are the centers kept.
     """
-    parts = []
+    parts, keep = [], []
     for side in (0, 1):
         seq = meas if side == 1 else meas[::-1]
-        arcv = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(seq, axis=0), axis=1))]
-        tail = seq[arcv >= arcv[-1] - END_FIT_MM]
-        c0, d = _line_fit(tail)
-        last = c0 + np.dot(tail[-1] - c0, d) * d
+        n_keep, c0, d = _trim_leg_end(seq)
+        keep.append(n_keep)
+        last = c0 + np.dot(seq[n_keep - 1] - c0, d) * d
         gap = float(np.dot(ends[side] - last, d))
         n = max(int(math.ceil(gap / spacing)), 1) if gap > 1e-6 else 0
         parts.append(last + (np.arange(1, n + 1) / max(n, 1) * gap)[:, None] * d)
+    lo, hi = len(meas) - keep[0], keep[1]
+    meas = meas[lo:hi]
     lead = parts[0][::-1]
     pts = np.concatenate([lead, meas, parts[1]])
     measured = np.r_[np.zeros(len(lead), bool), np.ones(len(meas), bool),
                      np.zeros(len(parts[1]), bool)]
-    return pts, measured
+    return pts, measured, lo, hi
 
 
 def derivatives_nonuniform(points: np.ndarray, smooth_mm: float = SMOOTH_MM
