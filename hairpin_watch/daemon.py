@@ -111,6 +111,7 @@ class Daemon:
         rc = self.config.recording
         self.recorder = Recorder(self.config.folder("recordings"), self.config.name,
                                  mesh_cell_mm=rc["mesh_cell_mm"], enabled=rc["enabled"])
+        self._lock_file = None
         self._stop = threading.Event()
         self._events: "queue.Queue[tuple[str, str | None, float]]" = queue.Queue()
         self.started = False
@@ -149,10 +150,30 @@ class Daemon:
                                         self.config.material)
         return self._inverse
 
+    def _lock(self) -> None:
+        """One daemon per cell: an exclusive flock on <cell>/.hairpin-watch.lock (released by
+        the kernel when the process dies, so a kill -9 leaves no stale lock)."""
+        import fcntl
+
+        self._lock_file = open(self.cell_dir / ".hairpin-watch.lock", "a+")
+        try:
+            fcntl.flock(self._lock_file, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            self._lock_file.close()
+            self._lock_file = None
+            raise UserError(f"another hairpin-watch daemon is running on {self.cell_dir}") \
+                from None
+        self._lock_file.seek(0)
+        self._lock_file.truncate()
+        self._lock_file.write(f"{os.getpid()}\n")
+        self._lock_file.flush()
+
     def start(self) -> "Daemon":
         """Replay file effects from the journal, and issue run 0 on a new cell."""
         if self.started:
             return self
+        if self._lock_file is None:
+            self._lock()
         runs = self.journal.runs()
         fresh = not runs
         if fresh:
@@ -212,6 +233,9 @@ class Daemon:
             self.recorder.close()
         finally:
             self.journal.close()
+            if self._lock_file is not None:
+                self._lock_file.close()  # releases the flock
+                self._lock_file = None
             for h in list(self.log.handlers):
                 h.close()
                 self.log.removeHandler(h)
@@ -245,6 +269,7 @@ class Daemon:
                 scan_id = self.journal.add_scan(
                     name=name, sha256=sha, status="duplicate", run=first["run"],
                     duplicate_of=first["id"],
+                    features={"kind": "duplicate", "of_status": first["status"]},
                     error=f"same content as {first['name']} ({first['status']})")
             reason = f"same content as {first['name']} ({first['status']})"
             if first["status"] == "rejected":  # bad content stays with the rejects
@@ -261,13 +286,14 @@ class Daemon:
         self._event("INFO", f"scan {name} taken (sha256 {sha[:12]})")
         try:
             measurement, match, run = self._decide(path, name)
+            plan = self._plan(run, match, name, sha)
         except Rejected as rej:
             return self._reject(path, name, sha, rej.kind, rej.reason)
         except Exception as exc:  # a bug must not stop the cell: reject, with the traceback logged
             self.log.error("internal error on %s:\n%s", name, traceback.format_exc())
             return self._reject(path, name, sha, "internal-error",
                                 f"internal error: {type(exc).__name__}: {exc}".splitlines()[0])
-        return self._accept(path, name, sha, measurement, match, run)
+        return self._accept(path, name, sha, measurement, match, run, plan)
 
     def _decide(self, path: Path, name: str) -> tuple[Measurement, Match, int]:
         """Measure and judge a scan; Rejected with kind and one-line reason."""
@@ -318,26 +344,62 @@ class Daemon:
         program.atomic_write_text(self.config.folder("rejected") / f"{(target or path).name}"
                                   f".error.json", json.dumps(report, indent=2) + "\n")
 
+    def _plan(self, run: int, match: Match, name: str, sha: str) -> dict[str, Any] | None:
+        """If this scan completes its run: the run's mean deviation (outliers left out), the
+        control step and the next program -- computed before anything is written, so that a
+        failure here rejects the scan instead of stopping the daemon. None otherwise."""
+        run_row = self.journal.run_row(run)
+        parts = self.journal.accepted_parts(run)
+        if run_row["closed_at"] is not None or len(parts) + 1 < self.config.parts_per_run:
+            return None
+        names = [p["name"] for p in parts] + [name]
+        shas = [p["sha256"] for p in parts] + [sha]
+        dev = np.array([json.loads(p["features"])["deviation_deg"] for p in parts]
+                       + [match.deviation_deg.tolist()])
+        measured = np.array([json.loads(p["features"])["measured_deg"] for p in parts]
+                            + [match.measured_deg.tolist()])
+        mean_dev, out = run_deviation(dev, self.config.control["outlier_deg"])
+        mean_measured = measured[~out].mean(axis=0)
+        state = row_json(run_row, "state")
+        c = self.config.control
+        step = control.control_step(np.array(state["target_deg"]), np.array(state["bend_deg"]),
+                                    mean_dev, self.inverse, gain=c["gain"],
+                                    dead_band_deg=c["dead_band_deg"])
+        created = utc_now()
+        scans = [{"name": n, "sha256": h, "left_out": bool(o)} for n, h, o in zip(names, shas, out)]
+        doc = program.build_program(
+            cell=self.config.name, design=self.design, run=run + 1, created=created,
+            wire=self.config.wire, material=self.config.material, bend_deg=step.bend_deg,
+            target_deg=step.target_deg, residual_deg=step.residual_deg, inside=step.inside,
+            measured_deg=mean_measured, deviation_deg=mean_dev, scans=scans, alarms=step.alarms)
+        return {"doc": doc, "state": self._state(step), "created": created,
+                "part_ids": [p["id"] for p in parts], "left_out": out.tolist(),
+                "closing": {"deviation_deg": mean_dev.tolist(),
+                            "measured_deg": mean_measured.tolist(), "scans": scans}}
+
     def _accept(self, path: Path, name: str, sha: str, measurement: Measurement, match: Match,
-                run: int) -> Outcome:
+                run: int, plan: dict[str, Any] | None) -> Outcome:
         features = match.features()
         features["measure_s"] = round(measurement.seconds, 4)
         features["wire_mm"] = measurement.analysis.get("wire")
-        doc = None
-        left_out: list[str] = []
-        note = ""
-        with self.journal.transaction():
+        doc = None if plan is None else plan["doc"]
+        run_row = self.journal.run_row(run)
+        n_parts = self.config.parts_per_run
+        if plan is not None:
+            note = ""
+        elif run_row["closed_at"] is not None:
+            note = f"; run {run} is closed already (late part, recorded only)"
+        else:
+            note = f"; run {run}: {len(self.journal.accepted_parts(run)) + 1} of {n_parts} parts"
+        with self.journal.transaction():  # the scan and the program it completes: all or nothing
             scan_id = self.journal.add_scan(name=name, sha256=sha, status="accepted", run=run,
                                             features=features)
-            run_row = self.journal.run_row(run)
-            parts = self.journal.accepted_parts(run)
-            n_parts = self.config.parts_per_run
-            if run_row["closed_at"] is not None:
-                note = f"; run {run} is closed already (late part, recorded only)"
-            elif len(parts) >= n_parts:
-                doc, left_out = self._close_run(run, run_row, parts)
-            else:
-                note = f"; run {run}: {len(parts)} of {n_parts} parts"
+            if plan is not None:
+                ids = plan["part_ids"] + [scan_id]
+                self.journal.mark_outliers([i for i, o in zip(ids, plan["left_out"]) if o])
+                self.journal.close_run(run, plan["closing"])
+                self.journal.add_run(run + 1, state=plan["state"], program=doc,
+                                     created_at=plan["created"])
         # file effects after the commit (replayed at start if we die here)
         if doc is not None:
             program.write_program(self.params, doc)
@@ -352,9 +414,11 @@ class Daemon:
         except Exception:
             self.log.exception("recording the scan failed")
         if doc is not None:
-            for part in left_out:
-                self._event("WARN", f"run {run}: part {part} left out of the mean (far from the "
-                            f"median)", run=run)
+            for scan, left_out in zip(doc["scans"], plan["left_out"]):
+                if left_out:
+                    self._event("WARN", f"run {run}: part {scan['name']} left out of the mean "
+                                f"(more than {self.config.control['outlier_deg']:g} deg from "
+                                f"the median)", run=run)
             for alarm in doc["alarms"]:
                 self._event("WARN", f"alarm: {alarm}", run=doc["run"])
             bends = ", ".join(f"{op['bend_deg']:.3f}" for op in doc["operations"])
@@ -365,38 +429,12 @@ class Daemon:
         return Outcome(name, sha, "accepted", run=run,
                        program_run=None if doc is None else doc["run"])
 
-    def _close_run(self, run: int, run_row: Any, parts: list[Any]
-                   ) -> tuple[dict[str, Any], list[str]]:
-        """Inside the scan's transaction: the mean deviation of the run's parts, the control
-        step, and the next run's program (journaled). Returns (document, left-out names)."""
-        dev = np.array([json.loads(p["features"])["deviation_deg"] for p in parts])
-        measured = np.array([json.loads(p["features"])["measured_deg"] for p in parts])
-        mean_dev, out = run_deviation(dev, self.config.control["outlier_deg"])
-        mean_measured = measured[~out].mean(axis=0)
-        self.journal.mark_outliers([p["id"] for p, o in zip(parts, out) if o])
-        state = row_json(run_row, "state")
-        c = self.config.control
-        step = control.control_step(np.array(state["target_deg"]), np.array(state["bend_deg"]),
-                                    mean_dev, self.inverse, gain=c["gain"],
-                                    dead_band_deg=c["dead_band_deg"])
-        created = utc_now()
-        scans = [{"name": p["name"], "sha256": p["sha256"], "left_out": bool(o)}
-                 for p, o in zip(parts, out)]
-        doc = program.build_program(
-            cell=self.config.name, design=self.design, run=run + 1, created=created,
-            wire=self.config.wire, material=self.config.material, bend_deg=step.bend_deg,
-            target_deg=step.target_deg, residual_deg=step.residual_deg, inside=step.inside,
-            measured_deg=mean_measured, deviation_deg=mean_dev, scans=scans, alarms=step.alarms)
-        self.journal.close_run(run, {"deviation_deg": mean_dev.tolist(),
-                                     "measured_deg": mean_measured.tolist(), "scans": scans})
-        self.journal.add_run(run + 1, state=self._state(step), program=doc, created_at=created)
-        return doc, [p["name"] for p, o in zip(parts, out) if o]
-
     def _finish_known(self, path: Path, row: Any) -> Outcome:
         """A file the journal decided before a restart: finish its move, nothing else."""
         status = row["status"]
-        if status == "rejected":
-            kind = (row_json(row, "features") or {}).get("kind", "unknown")
+        feats = row_json(row, "features") or {}
+        if status == "rejected" or feats.get("of_status") == "rejected":
+            kind = feats.get("kind", "unknown")
             self._move_rejected(path, row["name"], row["sha256"], kind, row["error"], row["id"])
         else:
             self._move(path, self.config.folder("archive"), row["sha256"])

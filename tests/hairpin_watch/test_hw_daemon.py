@@ -260,3 +260,35 @@ def test_gain_dead_band_and_the_validity_range_in_the_daemon(tmp_path):
     assert (c2["inside_validity"], c2["target_deg"], doc["operations"][2]["bend_deg"]) == \
         (False, 89.5, 89.5)
     assert "alarm: bend 2" in (cell / "hairpin-watch.log").read_text()
+
+
+def test_restart_replays_file_effects_of_a_committed_scan(tmp_path):
+    """The journal committed a scan and its program, then the process died before the program
+    files were written and the scan moved (the state is made by hand: the archived file put back,
+    filed_at cleared, the program files deleted). A restart finishes exactly that."""
+    import sqlite3
+
+    from hairpin_watch.errors import UserError
+
+    cell = make_cell(tmp_path)
+    scan = cell / "inbox" / "c.stl"
+    write_part(scan, [59.4, 59.3, 59.5], seed=70)
+    with Daemon(cell, log_to_stderr=False, **seams()) as d:
+        assert d.process_file(scan).program_run == 1
+        with pytest.raises(UserError, match="another hairpin-watch daemon"):
+            Daemon(cell, log_to_stderr=False, **seams()).start()
+    want = (cell / "params" / "run-000001.json").read_text()
+    shutil.move(cell / "archive" / "c.stl", scan)
+    (cell / "params" / "run-000001.json").unlink()
+    (cell / "params" / "next.json").unlink()
+    db = sqlite3.connect(cell / "journal.sqlite")
+    db.execute("UPDATE scans SET filed_at = NULL")
+    db.commit()
+    db.close()
+    with Daemon(cell, log_to_stderr=False, **seams()) as d:
+        assert (cell / "params" / "run-000001.json").read_text() == want
+        assert (cell / "params" / "next.json").read_text() == want
+        out = d.process_backlog()
+    assert [(o.name, o.status, o.recovered) for o in out] == [("c.stl", "accepted", True)]
+    assert [r["name"] for r in journal_rows(cell)] == ["c.stl"]       # counted once
+    assert sorted(programs(cell)) == [0, 1] and not any((cell / "inbox").iterdir())
