@@ -363,23 +363,23 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
             center, theta, rms, nin = fit_poses(uv, sec, n_sec, *ideal, np.zeros((n_sec, 2)), theta0,
                                                 iterations=5, clips_mm=(0.3, 0.15, 0.08, 0.06))
             sel = slice(None)
-        if True:  # every pass: the section also converges while the centerline does
-            # step 6: the ideal section from all points in their sections' frames
-            cs, sn = np.cos(theta)[sec], np.sin(theta)[sec]
-            dd = uv - center[sec]
-            q = np.stack([cs * dd[:, 0] + sn * dd[:, 1], -sn * dd[:, 0] + cs * dd[:, 1]], 1)
-            final = pass_no > 1
-            hw, hh, r, srms = fit_ideal_section(q[sel], *start, iterations=8 if final else 12,
-                                                max_points=30_000 if final else 40_000)
-            if hh > hw:                    # width is the larger side
-                hw, hh = hh, hw
-                theta = theta + 0.5 * np.pi
-            ideal = (hw, hh, r)
-            if DEBUG:
-                print('ideal', start, '->', ideal, srms)
-            center, theta, rms, nin = fit_poses(uv, sec, n_sec, hw, hh, r, center, theta,
-                                                iterations=2 if final else 4,
-                                                clips_mm=(0.06,) if final else (0.15, 0.08, 0.06))
+        # step 6 (every pass: the ideal section converges along with the centerline)
+        # step 6: the ideal section from all points in their sections' frames
+        cs, sn = np.cos(theta)[sec], np.sin(theta)[sec]
+        dd = uv - center[sec]
+        q = np.stack([cs * dd[:, 0] + sn * dd[:, 1], -sn * dd[:, 0] + cs * dd[:, 1]], 1)
+        final = pass_no > 1
+        hw, hh, r, srms = fit_ideal_section(q[sel], *start, iterations=8 if final else 12,
+                                            max_points=30_000 if final else 40_000)
+        if hh > hw:                    # width is the larger side
+            hw, hh = hh, hw
+            theta = theta + 0.5 * np.pi
+        ideal = (hw, hh, r)
+        if DEBUG:
+            print('ideal', start, '->', ideal, srms)
+        center, theta, rms, nin = fit_poses(uv, sec, n_sec, hw, hh, r, center, theta,
+                                            iterations=2 if final else 4,
+                                            clips_mm=(0.06,) if final else (0.15, 0.08, 0.06))
         hw, hh, r = ideal
         # points well off their section's contour are no wire surface: drop them for good
         cs, sn = np.cos(theta)[sec], np.sin(theta)[sec]
@@ -398,8 +398,6 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
         inside = rr_distance(q0, *ideal)[0] < -0.1
         med = np.median(nin[nin > 0]) if np.any(nin > 0) else 0
         valid = inside & (nin >= max(8, 0.3 * med)) & (rms < 0.08) & (deep_frac < 0.05)
-        if DEBUG:
-            globals()["_LAST"] = dict(samples=samples, center=center, nin=nin, rms=rms, deep=deep_frac, valid=valid.copy(), cnt=np.bincount(sec, minlength=n_sec))
         if DEBUG:
             print('pass', spacing, 'ideal', ideal, 'rms med', np.median(rms), 'valid', valid.sum(), n_sec,
                   'shift', np.median(np.linalg.norm(center, axis=1)))
@@ -436,19 +434,13 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
         tic = time.perf_counter()
     # final: drop sections within END_TRIM_MM of the ends, rebuild the ends from the tangents
     arc_s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(samples, axis=0), axis=1))]
-    arc_v = arc_s[valid]
     keep = np.flatnonzero(valid)
     first_ok = np.searchsorted(arc_s, _arc_of(samples, ends[0]) + END_TRIM_MM)
     last_ok = np.searchsorted(arc_s, _arc_of(samples, ends[1]) - END_TRIM_MM)
     keep = keep[(keep >= first_ok) & (keep <= last_ok)]
-    if DEBUG:
-        print("trim", first_ok, last_ok, len(samples), valid.sum(), arc_s[-1], ends)
-    del arc_v
     meas = centers[keep]
     full, measured, lo, hi = _rebuild_ends(meas, ends, spacing)
     keep, meas = keep[lo:hi], meas[lo:hi]
-    if DEBUG:
-        globals()["_FULL"] = (full, measured, ends, meas)
     # step 8: a cubic spline through the centers (and rebuilt ends), sampled uniformly
     from scipy.interpolate import make_interp_spline
 
@@ -465,8 +457,6 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
     arc_m = arc_f[measured]
     inside = (arc_u >= arc_m[0] - 1e-9) & (arc_u <= arc_m[-1] + 1e-9)
     out_valid = (dist < 0.6 * spacing) & inside
-    if DEBUG:
-        print("final", len(meas), len(out_pts), spacing, np.percentile(dist, [10, 50, 90]), inside.mean())
     out_rms = np.where(out_valid, rms[keep][j], np.nan)
     aw = prev_aw[1][keep][j]
     aw = aw - np.sum(aw * t, 1, keepdims=True) * t

@@ -87,3 +87,15 @@ def test_to_dict_shape(tmp_path):
                                          "axis", "rotation_deg"},
                 "T": {"twist_deg", "length_mm"}}[e["kind"]]
         assert need <= set(e)
+
+
+@pytest.mark.parametrize("name", ["spatial_4bend", "torsion_90"])
+def test_clean_cad_mesh_is_nearly_exact(name):
+    """The CAD reference (an ideal closed sweep, no noise) is analyzed the same way."""
+    from geometry.analyze import analyze_mesh
+
+    els, wire = accuracy.CASES[name]
+    err = accuracy.compare(analyze_mesh(_mesh(name)), els, wire, None)
+    assert err["kinds_ok"] and err["axes_ok"]
+    assert err["angle_deg"] < 0.002 and err["radius_mm"] < 0.01 and err["length_mm"] < 0.05
+    assert err["centerline_rms_mm"] < 0.002 and err["rotation_deg"] < 0.01
