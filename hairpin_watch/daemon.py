@@ -479,12 +479,28 @@ class Daemon:
                     pass
         return [p for _, _, p in sorted(files)]
 
-    def process_backlog(self) -> list[Outcome]:
-        """Process what is in the inbox now (oldest first); used at start."""
+    def _young(self, path: Path) -> bool:
+        """Changed within the settle time: maybe still being written."""
+        try:
+            return time.time() - path.stat().st_mtime < float(self.config.watch["settle_s"])
+        except FileNotFoundError:
+            return False
+
+    def process_backlog(self, *, defer_young: bool = False) -> list[Outcome]:
+        """Process what is in the inbox now, oldest first (used at start). A file changed within
+        the settle time may still be written: with ``defer_young`` it is left for the observer
+        loop (see :attr:`deferred`), else we wait until it has settled."""
         outcomes = []
+        self.deferred: list[str] = []
         for path in self.inbox_files():
             if self._stop.is_set():
                 break
+            if self._young(path):
+                if defer_young:
+                    self.deferred.append(str(path))
+                    continue
+                while self._young(path) and not self._stop.is_set():
+                    time.sleep(0.05)
             out = self.process_file(path)
             if out is not None:
                 outcomes.append(out)
@@ -542,10 +558,10 @@ class Daemon:
         try:
             self._event("INFO", f"watching {self.inbox} ({self.config.watch['observer']} "
                         f"observer); backlog first")
-            self.process_backlog()
+            self.process_backlog(defer_young=True)
             if on_ready is not None:
                 on_ready()
-            self._loop()
+            self._loop(initial=self.deferred)
         finally:
             observer.stop()
             observer.join(timeout=5)
@@ -553,7 +569,7 @@ class Daemon:
             self.close()
         return 0
 
-    def _loop(self) -> None:
+    def _loop(self, initial: list[str] = ()) -> None:
         """Turn observer events into complete files, and process them oldest first.
 
         A file is complete when (a) it was closed after writing (inotify IN_CLOSE_WRITE), or
@@ -572,6 +588,8 @@ class Daemon:
         # state: "complete" (closed/moved in), "created" (no open seen yet), "writing"
         pending: dict[str, list[Any]] = {}
         last_rescan = time.monotonic()
+        for p in initial:  # backlog files that were still changing: the settle rule decides
+            pending[p] = ["writing", last_rescan, None, last_rescan]
 
         def touch(p: str, state: str, t: float) -> None:
             c = pending.get(p)

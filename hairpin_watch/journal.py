@@ -61,6 +61,10 @@ class Journal:
         self.db.execute("PRAGMA journal_mode=WAL")
         self.db.execute("PRAGMA synchronous=FULL")
         self.db.executescript(SCHEMA)
+        columns = {r[1] for r in self.db.execute("PRAGMA table_info(scans)")}
+        if "filed_at" not in columns:  # journals of the first daemon version
+            self.db.execute("ALTER TABLE scans ADD COLUMN filed_at TEXT")
+            self.db.execute("UPDATE scans SET filed_at = received_at")
         self.db.execute("INSERT OR IGNORE INTO meta VALUES ('schema_version', ?)", (SCHEMA_VERSION,))
 
     def close(self) -> None:

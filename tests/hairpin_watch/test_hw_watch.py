@@ -36,6 +36,8 @@ def test_backlog_oldest_first_then_live_scans_and_ignored_names(tmp_path):
     for name in ("draft.stl.part", "c.stl.tmp", ".hidden.stl", "backup.stl~"):
         (inbox / name).write_bytes(b"not to be touched")
     with Running(cell):
+        # b-old at once; a-new (written < settle_s ago, before the observer ran) once it settled
+        wait_for(lambda: len(journal_rows(cell)) == 2)
         assert [r["name"] for r in journal_rows(cell)] == ["b-old.stl", "a-new.stl"]
         write_part(inbox / "c-live.stl", [60.0, 60.1, 59.9], seed=3)  # renamed in: complete
         wait_for(lambda: (cell / "params" / "run-000003.json").exists())
@@ -254,3 +256,31 @@ def test_sigint_during_a_scan_finishes_it_then_exits_0(tmp_path):
     assert (cell / "params" / "run-000001.json").is_file()
     assert (cell / "inbox" / "x2.stl").is_file()       # not started: waits for the next start
     assert "stopped" in log.read_text().splitlines()[-1]
+
+
+def test_daemon_started_while_a_scan_is_being_written(tmp_path):
+    """The backlog must not take a file that is still growing."""
+    import threading
+
+    cell = make_cell(tmp_path)
+    staging = tmp_path / "s"
+    staging.mkdir()
+    sha = write_part(staging / "mid.stl", [59.4, 59.5, 59.3], seed=14)
+    data = (staging / "mid.stl").read_bytes()
+    (cell / "inbox" / "mid.stl").write_bytes(data[:1000])   # begun before the daemon starts
+    writer = threading.Thread(target=lambda: _write_rest(cell / "inbox" / "mid.stl", data))
+    writer.start()
+    with Running(cell):
+        writer.join()
+        wait_for(_accepted(cell, 1))
+    rows = journal_rows(cell)
+    assert [(r["name"], r["sha256"], r["status"]) for r in rows] == [("mid.stl", sha, "accepted")]
+
+
+def _write_rest(path, data: bytes):
+    with open(path, "r+b") as f:
+        f.seek(1000)
+        for part in np.array_split(np.frombuffer(data[1000:], np.uint8), 10):
+            time.sleep(0.15)
+            f.write(part.tobytes())
+            f.flush()
