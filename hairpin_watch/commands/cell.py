@@ -20,7 +20,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("cell_dir", metavar="CELL_DIR", help="the cell folder (made by `hairpin-watch init`)")
     p.add_argument("--runs", type=int, default=None, metavar="N",
                    help="make N runs, then exit (default: until SIGTERM)")
-    p.add_argument("--batch-change", action="append", default=[], metavar="RUN:SPEC",
+    p.add_argument("--batch-change", action="extend", nargs="+", default=[], metavar="RUN:SPEC",
                    help="from run RUN on the true wire has SPEC (key=value,...); repeatable")
     p.add_argument("--seed", type=int, default=0, help="seed of part scatter and scanner (default 0)")
     p.add_argument("--parts-per-run", type=int, default=None, metavar="N",

@@ -28,7 +28,7 @@ def add_parser(subparsers) -> None:
                    help="parts per run (default 6, as in the paper; 2 with --quick)")
     p.add_argument("--design", default=None, metavar="FILE",
                    help="another design file instead of the paper's part (run on its own wire)")
-    p.add_argument("--batch-change", action="append", default=[], metavar="RUN:SPEC",
+    p.add_argument("--batch-change", action="extend", nargs="+", default=[], metavar="RUN:SPEC",
                    help="pass an unannounced batch change to every wire's virtual cell")
     p.add_argument("--seed", type=int, default=0, help="seed of the virtual cell (default 0)")
     p.set_defaults(func=run)
