@@ -219,6 +219,7 @@ def run_wire(folder: Path, label: str, design_file: Path, *, runs: int, parts_pe
         daemon.start()
         cell.start()
         wait_for_program(cell_dir, 0, children, run_timeout_s)
+        t_run = time.monotonic()
         for run in range(1, runs + 1):
             program = wait_for_program(cell_dir, run, children, run_timeout_s)
             measured = control_deviation(program)
@@ -228,9 +229,11 @@ def run_wire(folder: Path, label: str, design_file: Path, *, runs: int, parts_pe
             truth = true_mean_deviation(cell_dir).get(run - 1)
             if truth is not None:
                 result.true_deviation_deg[run - 1] = [float(v) for v in truth]
+            truth_text = " ".join(f"{d:+.3f}" for d in (truth if truth is not None else []))
             progress(f"{label} run {run - 1}: mean deviation "
                      f"{' '.join(f'{d:+.3f}' for d in measured)} deg "
-                     f"(FMU truth {' '.join(f'{d:+.3f}' for d in (truth if truth is not None else []))})")
+                     f"(FMU truth {truth_text}) [{time.monotonic() - t_run:.1f} s]")
+            t_run = time.monotonic()
     finally:
         codes = {child.name: child.stop() for child in reversed(children)}
     if codes.get("daemon") not in (0, None):
