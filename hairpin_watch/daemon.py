@@ -410,7 +410,7 @@ class Daemon:
                     f"[{dev}] deg{note}", run=run)
         try:
             self.recorder.scan(run=run, measurement=measurement, match=match, name=name,
-                               path=archived)
+                               path=archived, scan_id=scan_id)
         except Exception:
             self.log.exception("recording the scan failed")
         if doc is not None:

@@ -5,7 +5,8 @@ same day cannot append to a finished .rrd, so it writes ``<cell>-<YYYY-MM-DD>.<k
 same recording id; the viewer merges files of one recording id. Flushed after every scan; closing
 (SIGTERM) flushes and writes the footer.
 
-Entities:
+Timelines: ``run`` (the run a scan counts for / a program is for), ``scan`` (journal id of the
+scan), ``wall_time``. Entities:
 - ``/scan/mesh``        the scan (decimated by vertex clustering) or its points
 - ``/scan/centerline``  the centerline, coloured by curvature
 - ``/scan/elements/<i>_<kind>``  the centerline cut into elements (bends orange, legs blue)
@@ -77,6 +78,26 @@ def read_binary_stl(path: str | Path) -> tuple[np.ndarray, np.ndarray] | None:
                                              ("a", "<u2")]), count=n)
     vertices = rec["v"].reshape(-1, 3)
     return vertices, np.arange(len(vertices), dtype=np.int64).reshape(-1, 3)
+
+
+def read_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray] | None:
+    """Vertices and faces of a mesh scan file (binary STL fast; ASCII STL, PLY, OBJ through
+    trimesh); None for point clouds and unreadable files."""
+    soup = read_binary_stl(path)
+    if soup is not None:
+        return soup
+    if Path(path).suffix.lower() not in (".stl", ".ply", ".obj"):
+        return None
+    try:
+        import trimesh
+
+        mesh = trimesh.load(str(path), force="mesh", process=False)
+        faces = np.asarray(getattr(mesh, "faces", np.zeros((0, 3))))
+        if len(faces) == 0:
+            return None
+        return np.asarray(mesh.vertices, np.float32), faces.astype(np.int64)
+    except Exception:  # the recording shows the analysis' points instead
+        return None
 
 
 def curvature_of(points_mm: np.ndarray) -> np.ndarray:
@@ -204,7 +225,7 @@ class Recorder:
         rec.log("/log", rr.TextLog(text, level=getattr(rr.TextLogLevel, level, level)))
 
     def scan(self, *, run: int, measurement: Any, match: Any, name: str,
-             path: str | Path | None = None) -> None:
+             path: str | Path | None = None, scan_id: int | None = None) -> None:
         """The geometry and the per-bend series of one accepted scan (``path``: where the scan
         file is now, to show its triangles; else the analysis' surface points are shown)."""
         import rerun as rr
@@ -212,8 +233,10 @@ class Recorder:
         rec = self._stream(run)
         if rec is None:
             return
+        if scan_id is not None:  # a second timeline to step through the scans one by one
+            rec.set_time("scan", sequence=int(scan_id))
         v, f = measurement.vertices_mm, measurement.faces
-        soup = read_binary_stl(path) if path is not None and f is None else None
+        soup = read_mesh(path) if path is not None and f is None else None
         if soup is not None:
             v, f = soup
         if v is not None and f is not None and len(f):

@@ -187,3 +187,16 @@ def read_texts(rrd_paths, content: str = "/log") -> list[str]:
                     texts.extend(str(t[0]) if isinstance(t, list) else str(t)
                                  for t in rb.column(name).to_pylist() if t)
     return texts
+
+
+def entity_columns(rrd_paths, content: str = "/scan/**") -> dict[str, set[str]]:
+    """Entity path -> component column names logged there (via rerun.chunk)."""
+    from rerun.chunk import RrdReader
+
+    out: dict[str, set[str]] = {}
+    for path in rrd_paths:
+        store = RrdReader(str(path)).stream().collect()
+        for chunk in store.stream().filter(content=content).to_chunks():
+            names = set(chunk.to_record_batch().schema.names)
+            out.setdefault(str(chunk.entity_path), set()).update(names)
+    return out

@@ -15,8 +15,8 @@ import pytest
 from hairpin_watch.daemon import Daemon
 from hairpin_watch.program import validate_program
 
-from hwkit import REPO, Running, comparable, journal_rows, make_cell, programs, read_series, \
-    read_texts, seams, start_daemon, wait_for, wait_started, write_part
+from hwkit import REPO, Running, comparable, entity_columns, journal_rows, make_cell, programs, \
+    read_series, read_texts, seams, start_daemon, wait_for, wait_started, write_part
 
 SMALL = 50_000   # triangles of the many-file scans (the geometry model needs ~50k)
 
@@ -228,6 +228,12 @@ def test_sigterm_leaves_a_verified_recording_with_the_series(tmp_path):
         assert series[f"{base}/reference_deg"] == [(0, 60.0), (1, 60.0)]
         bend = [(run, docs[run]["operations"][k]["bend_deg"]) for run in sorted(docs)]
         assert series[f"{base}/bend_deg"] == bend
+    cols = entity_columns(rrds)
+    assert {"Mesh3D:vertex_positions", "Mesh3D:triangle_indices"} <= cols["/scan/mesh"]
+    assert "Points3D:colors" in cols["/scan/centerline"]
+    legs = [e for e in cols if e.startswith("/scan/elements/")]
+    assert sorted(e.rsplit("_", 1)[1] for e in legs) == ["B"] * 3 + ["S"] * 4
+    assert any("TextDocument:text" in c for c in entity_columns(rrds, "/program").values())
     texts = read_texts(rrds)
     assert any("rejected bad.stl" in t for t in texts)
     assert any("accepted r2.stl" in t for t in texts)
