@@ -8,6 +8,7 @@ Stages, per part and in total, in one process (the daemon and the cell run them 
 - analysis: the STL file read and analysed by the geometry model, matched to the design
             (the daemon's journal, recording and file moves are not in here: benchmarks/daemon.py)
 - control:  the run's mean deviation and the next program (metamodel inverse, paper eq. 1)
+Then the error budget of run 0 per bend: metamodel, machine effects, part scatter, geometry model.
 """
 from __future__ import annotations
 
@@ -51,7 +52,7 @@ def main() -> int:
             VirtualCell(Path(tmp), design.elements, wire, parts_per_run=args.parts) as cell:
         program = {"run": 0, "operations": operations(design, step0.bend_deg)}
         cell.bend(program, 0)  # FMU load/instantiation is start-up, not a run's cost
-        deviations = []
+        deviations, true_deviations = [], []
         for part in range(args.parts):
             t0 = time.perf_counter()
             true_wire, results = cell.bend(program, part)
@@ -64,6 +65,7 @@ def main() -> int:
             analysis = analyze_file(path).to_dict()
             match = match_design(analysis["elements"], design.elements)
             deviations.append(match.deviation_deg)
+            true_deviations.append([r["final_angle_deg"] for r in results] - reference)
             t3 = time.perf_counter()
             times["bend"].append(t1 - t0)
             times["scan"].append(t2 - t1)
@@ -74,6 +76,13 @@ def main() -> int:
         operations(design, step1.bend_deg)
         times["control"].append(time.perf_counter() - t0)
 
+        # error budget of run 0 (who is responsible for what), from the same program
+        bender = cell.bender
+        bender.set_machine(machine_ideal=True)
+        ideal = np.array([r["final_angle_deg"] for r in bender.bend_part(program["operations"])])
+        bender.set_machine(machine_ideal=False, part_scatter=0.0)
+        real = np.array([r["final_angle_deg"] for r in bender.bend_part(program["operations"])])
+
     total = sum(sum(v) for v in times.values())
     print(f"one run of {args.parts} parts ({design.name}, {len(design.bends)} bends); "
           f"start-up (imports, model, FMU) {import_s:.2f} s not counted")
@@ -82,8 +91,21 @@ def main() -> int:
         per = sum(values) / (args.parts if stage != "control" else 1)
         print(f"{stage:<10}{sum(values):>10.3f}{per:>12.3f}{sum(values) / total:>8.0%}")
     print(f"{'run':<10}{total:>10.3f}")
-    print("mean deviation of the run [deg]: "
-          + " ".join(f"{d:+.3f}" for d in np.mean(deviations, axis=0)))
+    measured, truth = np.mean(deviations, axis=0), np.mean(true_deviations, axis=0)
+    budget = {
+        "metamodel (ideal machine: bent - reference)": ideal - reference,
+        "machine effects (real - ideal, no scatter)": real - ideal,
+        "part scatter (mean of the parts - no scatter)": (truth + reference) - real,
+        "geometry model (measured - bent, mean)": measured - truth,
+    }
+    print()
+    print(f"run 0 error budget per bend [deg] (model-based program, {args.parts} parts):")
+    for what, values in budget.items():
+        print(f"  {what:<48}" + " ".join(f"{d:+.4f}" for d in values))
+    print(f"  {'= measured mean deviation':<48}" + " ".join(f"{d:+.4f}" for d in measured))
+    err = np.array(deviations) - np.array(true_deviations)
+    print(f"  geometry model per part: rms {np.sqrt(np.mean(err ** 2)):.4f}, "
+          f"max |.| {np.abs(err).max():.4f} deg")
     return 0
 
 
