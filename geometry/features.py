@@ -29,6 +29,8 @@ from geometry.segment import Region, torsion_ramp
 
 FIT_MARGIN_MM = 0.6        # beyond the curvature-threshold edge of a bend
 MIN_LINE_MM = 1.5
+TANGENT_MARGIN_MM = 0.5    # second-round lines: from the fillets' tangent points
+FILLET_SIDE_MM = 1.5       # straight taken into a fillet fit on each side
 
 
 @dataclass
@@ -116,54 +118,93 @@ def fillet_radius(pts2: np.ndarray, theta: float) -> float:
     return float(res.x)
 
 
+def _nearest_arc(cl: WireCenterline, p: np.ndarray) -> float:
+    """Arc position (mm) of p (3,) projected on the centerline (nearest sample + along t)."""
+    i = int(np.argmin(np.linalg.norm(cl.points_mm - p, axis=1)))
+    return float(cl.arc_mm[i] + np.dot(p - cl.points_mm[i], cl.tangents[i]))
+
+
+def _bend(cl: WireCenterline, r: Region, l1: Line, l2: Line, sel: np.ndarray) -> dict[str, Any]:
+    """Angle, fillet, axis and curvature integral of one bend between lines l1 and l2.
+
+    sel: sample indices of the bend's points for the fillet fit (with some straight each side).
+    """
+    pts = cl.points_mm
+    d1, d2 = l1.direction, l2.direction
+    theta = math.acos(float(np.clip(d1 @ d2, -1.0, 1.0)))
+    p1, p2 = _closest_points(l1, l2)
+    v = 0.5 * (p1 + p2)
+    b = np.cross(d1, d2)
+    b /= np.linalg.norm(b)
+    ey = np.cross(b, d1)
+    sel = sel[cl.valid[sel]]
+    rel = pts[sel] - v
+    rho = fillet_radius(np.stack([rel @ d1, rel @ ey], axis=1), theta)
+    tl = rho * math.tan(0.5 * theta)
+    n_in = ey                                  # curvature direction at the entry
+    center = v - tl * d1 + rho * n_in
+    n_out = np.cross(b, d2)                    # ... and at the exit
+    # axis from the section orientation in the bend (samples on the fitted arc)
+    ib = np.arange(r.i0, r.i1 + 1)
+    on_arc = np.abs(np.linalg.norm(pts[ib] - center, axis=1) - rho) < 0.2
+    ib = ib[on_arc] if on_arc.any() else ib
+    nrm = center - pts[ib]
+    nrm -= np.sum(nrm * cl.tangents[ib], 1, keepdims=True) * cl.tangents[ib]
+    nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
+    along_w = float(np.mean(np.abs(np.sum(nrm * cl.a_w[ib], 1))))
+    along_h = float(np.mean(np.abs(np.sum(nrm * cl.a_h[ib], 1))))
+    axis = "w" if along_w > along_h else "h"
+    # curvature integral, signed in the bend plane, over the fillet's points
+    seg = np.arange(sel[0], sel[-1] + 1) if len(sel) else ib
+    nu = np.cross(b, cl.tangents[seg])
+    ds = np.gradient(cl.arc_mm)[seg]
+    integral = float(np.degrees(np.sum(np.sum(cl.curvature[seg] * nu, 1) * ds)))
+    return dict(theta=theta, rho=rho, tl=tl, v=v, d1=d1, d2=d2, n_in=n_in, n_out=n_out,
+                axis=axis, extent=cl.width_mm if axis == "w" else cl.height_mm,
+                integral=integral, axis_alignment=max(along_w, along_h),
+                t_in=v - tl * d1, t_out=v + tl * d2)
+
+
+def _refit_lines(cl: WireCenterline, lines: list[Line], bend_info: list[dict[str, Any]]
+                 ) -> list[Line]:
+    """Regression lines again, between the fillets' tangent points (minus TANGENT_MARGIN_MM)."""
+    s = cl.arc_mm
+    iv = np.flatnonzero(cl.valid)
+    out = []
+    for j, line in enumerate(lines):
+        lo = (_nearest_arc(cl, bend_info[j - 1]["t_out"]) + TANGENT_MARGIN_MM if j > 0
+              else s[iv[0]] + 1.0)
+        hi = (_nearest_arc(cl, bend_info[j]["t_in"]) - TANGENT_MARGIN_MM if j < len(bend_info)
+              else s[iv[-1]] - 1.0)
+        sel = np.flatnonzero((s >= lo) & (s <= hi) & cl.valid)
+        if len(sel) < 5 or s[sel[-1]] - s[sel[0]] < MIN_LINE_MM:
+            out.append(line)
+            continue
+        c, d = fit_line(cl.points_mm[sel])
+        out.append(Line(c, d, int(sel[0]), int(sel[-1])))
+    return out
+
+
 def elements(cl: WireCenterline, regs: list[Region]) -> tuple[list[dict[str, Any]], dict[str, Any]]:
-    """Design elements (CONTRACTS.md shape) of a segmented centerline, and per-bend extras."""
-    lines = straight_lines(cl, regs)
+    """Design elements (CONTRACTS.md shape) of a segmented centerline, and per-bend extras.
+
+    Two rounds: lines from the curvature segmentation give the fillets' tangent points; the
+    lines are fitted again on the whole straights between the tangent points, then the fillets.
+    """
     bends = [r for r in regs if r.kind == "B"]
     s = cl.arc_mm
     pts = cl.points_mm
-    W, H = cl.width_mm, cl.height_mm
-    bend_info = []
+    lines = straight_lines(cl, regs)
+    bend_info = [_bend(cl, r, lines[k], lines[k + 1], np.arange(lines[k].i1, lines[k + 1].i0 + 1))
+                 for k, r in enumerate(bends)]
+    lines = _refit_lines(cl, lines, bend_info)
+    info2 = []
     for k, r in enumerate(bends):
-        l1, l2 = lines[k], lines[k + 1]
-        d1, d2 = l1.direction, l2.direction
-        cosang = float(np.clip(d1 @ d2, -1.0, 1.0))
-        theta = math.acos(cosang)
-        p1, p2 = _closest_points(l1, l2)
-        v = 0.5 * (p1 + p2)
-        b = np.cross(d1, d2)
-        b /= np.linalg.norm(b)
-        ey = np.cross(b, d1)
-        sel = np.arange(l1.i1, l2.i0 + 1)
-        sel = sel[cl.valid[sel]]
-        rel = pts[sel] - v
-        pts2 = np.stack([rel @ d1, rel @ ey], axis=1)
-        rho = fillet_radius(pts2, theta)
-        tl = rho * math.tan(0.5 * theta)
-        # curvature direction at the entry (toward the center) and the bend's center
-        n_in = ey
-        center = v - tl * d1 + rho * n_in
-        n_out = np.cross(b, d2)
-        # axis from the section orientation in the bend (samples nearest the arc)
-        dist_c = np.abs(np.linalg.norm(pts[r.i0:r.i1 + 1] - center, axis=1) - rho)
-        ib = np.arange(r.i0, r.i1 + 1)[dist_c < 0.2]
-        if len(ib) == 0:
-            ib = np.arange(r.i0, r.i1 + 1)
-        nrm = center - pts[ib]
-        nrm -= np.sum(nrm * cl.tangents[ib], 1, keepdims=True) * cl.tangents[ib]
-        nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
-        along_w = float(np.mean(np.abs(np.sum(nrm * cl.a_w[ib], 1))))
-        along_h = float(np.mean(np.abs(np.sum(nrm * cl.a_h[ib], 1))))
-        axis = "w" if along_w > along_h else "h"
-        extent = W if axis == "w" else H
-        # curvature integral, signed in the bend plane, between the two fitted lines
-        seg = np.arange(l1.i1, l2.i0 + 1)
-        nu = np.cross(b, cl.tangents[seg])
-        ds = np.gradient(s)[seg]
-        integral = float(np.degrees(np.sum(np.sum(cl.curvature[seg] * nu, 1) * ds)))
-        bend_info.append(dict(theta=theta, rho=rho, tl=tl, v=v, d1=d1, d2=d2, n_in=n_in,
-                              n_out=n_out, axis=axis, extent=extent, integral=integral,
-                              axis_alignment=max(along_w, along_h)))
+        a0 = _nearest_arc(cl, bend_info[k]["t_in"]) - FILLET_SIDE_MM
+        a1 = _nearest_arc(cl, bend_info[k]["t_out"]) + FILLET_SIDE_MM
+        sel = np.flatnonzero((s >= a0) & (s <= a1))
+        info2.append(_bend(cl, r, lines[k], lines[k + 1], sel))
+    bend_info = info2
     # rotations between consecutive bend planes, about the straight between them
     for k, bi in enumerate(bend_info):
         if k == 0:
@@ -172,9 +213,7 @@ def elements(cl: WireCenterline, regs: list[Region]) -> tuple[list[dict[str, Any
         a = bend_info[k - 1]["n_out"]
         c = bi["n_in"]
         t = lines[k].direction
-        y = float(np.dot(np.cross(a, c), t))
-        x = float(np.dot(a, c))
-        rot = math.degrees(math.atan2(y, x))
+        rot = math.degrees(math.atan2(float(np.dot(np.cross(a, c), t)), float(np.dot(a, c))))
         bi["rotation"] = 180.0 if rot <= -179.999 else rot
     # straight lengths between tangent points (and the leg ends)
     out: list[dict[str, Any]] = []
@@ -183,15 +222,22 @@ def elements(cl: WireCenterline, regs: list[Region]) -> tuple[list[dict[str, Any
         d = line.direction
         if j == 0:
             start = float((pts[0] - line.center) @ d)
+            arc0 = float(s[0])
         else:
             bi = bend_info[j - 1]
             start = float((bi["v"] - line.center) @ d) + bi["tl"]
+            arc0 = _nearest_arc(cl, bi["t_out"])
         if j == nS - 1:
             end = float((pts[-1] - line.center) @ d)
+            arc1 = float(s[-1])
         else:
             bi = bend_info[j]
             end = float((bi["v"] - line.center) @ d) - bi["tl"]
-        out.extend(_straight_elements(cl, regs, j, line, start, end))
+            arc1 = _nearest_arc(cl, bi["t_in"])
+        # the twist search window reaches half into the neighbouring bends (their level)
+        w0 = arc0 - (0.5 * bend_info[j - 1]["rho"] * bend_info[j - 1]["theta"] if j > 0 else 0.0)
+        w1 = arc1 + (0.5 * bend_info[j]["rho"] * bend_info[j]["theta"] if j < nS - 1 else 0.0)
+        out.extend(_straight_elements(cl, start, end, arc0, w0, w1))
         if j < len(bend_info):
             bi = bend_info[j]
             out.append({"kind": "B", "angle_deg": math.degrees(bi["theta"]),
@@ -204,31 +250,28 @@ def elements(cl: WireCenterline, regs: list[Region]) -> tuple[list[dict[str, Any
     return out, extras
 
 
-def _straight_elements(cl: WireCenterline, regs: list[Region], j: int, line: Line,
-                       start: float, end: float) -> list[dict[str, Any]]:
-    """S (or S, T, S) elements for the straight j between line coordinates start..end (mm)."""
-    length = end - start
-    sreg = [r for r in regs if r.kind == "S"][j]
-    idx = np.arange(sreg.i0, sreg.i1 + 1)
-    idx = idx[cl.valid[idx]]
+def _straight_elements(cl: WireCenterline, start: float, end: float, arc0: float,
+                       w0: float, w1: float) -> list[dict[str, Any]]:
+    """S (or S, T, S) elements of the straight from line coordinate start to end (mm).
+
+    arc0: arc position of its start; [w0, w1]: arc window for the twist search. The section
+    angle theta is taken relative to the rotation-minimizing frame, which does not turn about
+    the tangent in straights or bends, so a torsion is a ramp between two levels.
+    """
+    s = cl.arc_mm
+    idx = np.flatnonzero((s >= w0) & (s <= w1) & cl.valid)
     if len(idx) >= 12:
-        d = line.direction
-        ref = np.cross(d, cl.e1[idx[0]] if abs(d @ cl.e1[idx[0]]) < 0.9 else cl.e2[idx[0]])
-        ref /= np.linalg.norm(ref)
-        ref2 = np.cross(d, ref)
-        aw = cl.a_w[idx]
-        phi = np.arctan2(aw @ ref2, aw @ ref)
-        theta_deg = np.degrees(np.unwrap(2.0 * phi) / 2.0)
-        coord = (cl.points_mm[idx] - line.center) @ d
-        ramp = torsion_ramp(coord, theta_deg)
+        ramp = torsion_ramp(s[idx], np.degrees(cl.theta_rad[idx]))
         if ramp is not None:
             s0, s1, twist = ramp
-            s0, s1 = max(s0, start), min(s1, end)
+            # arc -> line coordinate (exact on the straight); a torsion stays inside it
+            l0 = min(max(start + (s0 - arc0), start), end)
+            l1 = min(max(start + (s1 - arc0), start), end)
             parts = []
-            if s0 - start > 0.05:
-                parts.append({"kind": "S", "length_mm": s0 - start})
-            parts.append({"kind": "T", "twist_deg": twist, "length_mm": s1 - s0})
-            if end - s1 > 0.05:
-                parts.append({"kind": "S", "length_mm": end - s1})
+            if l0 - start > 0.05:
+                parts.append({"kind": "S", "length_mm": l0 - start})
+            parts.append({"kind": "T", "twist_deg": twist, "length_mm": l1 - l0})
+            if end - l1 > 0.05:
+                parts.append({"kind": "S", "length_mm": end - l1})
             return parts
-    return [{"kind": "S", "length_mm": length}]
+    return [{"kind": "S", "length_mm": end - start}]
