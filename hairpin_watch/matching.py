@@ -6,6 +6,12 @@ and rotations are closest to the design is taken. Reversing a part reverses its 
 bend's ``rotation_deg`` (from the previous bend's plane to its own) then belongs to the bend that
 comes before it in the original order (the value itself is invariant under reversal, see CONTRACTS).
 
+A design that is its own reverse (the paper's S60 B60 S25 B60 S25 B60 S60) gives a scan no way to
+tell its first bend from its last: which one the geometry model calls "first" depends on the pose
+on the scanner. For such a design the measured angles of mirror bends (k and n-1-k) are averaged
+(direction "symmetric"), so a part's deviations do not depend on how it lay on the scanner; a
+difference between mirror bends cannot be attributed and is not corrected.
+
 Straights and torsions are both "legs" here (a torsion with a small twist may be measured as a
 straight); the pattern of legs and bends and the number of elements must match the design.
 """
@@ -32,6 +38,7 @@ class Match:
     deviation_deg: np.ndarray      # (n,) measured - reference, deg
     radius_mm: np.ndarray          # (n,) measured inner bend radii, mm
     rotation_deg: np.ndarray       # (n,) measured bend plane rotations, deg
+    as_scanned_deg: np.ndarray     # (n,) bend angles in the order the geometry model gave them
 
     def features(self) -> dict[str, Any]:
         """The journal's 'features' (JSON)."""
@@ -41,6 +48,7 @@ class Match:
                 "deviation_deg": self.deviation_deg.tolist(),
                 "radius_mm": self.radius_mm.tolist(),
                 "rotation_deg": self.rotation_deg.tolist(),
+                "as_scanned_deg": self.as_scanned_deg.tolist(),
                 "elements": self.elements}
 
 
@@ -60,6 +68,21 @@ def reverse_elements(elements: list[dict[str, Any]]) -> list[dict[str, Any]]:
         if e.get("kind") == "T":
             e["twist_deg"] = float(e.get("twist_deg", 0.0))  # twist sign is direction-invariant
     return rev
+
+
+def is_symmetric(design: list[dict[str, Any]], tol: float = 1e-6) -> bool:
+    """The design reads the same from both ends (element by element)."""
+    rev = reverse_elements(design)
+    for a, b in zip(design, rev):
+        if a["kind"] != b["kind"] or a.get("axis", "h") != b.get("axis", "h"):
+            return False
+        for key in ("length_mm", "angle_deg", "radius_mm", "twist_deg"):
+            if abs(float(a.get(key, 0.0)) - float(b.get(key, 0.0))) > tol:
+                return False
+        if abs(float(_wrap_deg(float(a.get("rotation_deg", 0.0))
+                               - float(b.get("rotation_deg", 0.0))))) > tol:
+            return False
+    return True
 
 
 def _wrap_deg(a: np.ndarray) -> np.ndarray:
@@ -107,10 +130,16 @@ def match_design(measured: list[dict[str, Any]], design: list[dict[str, Any]]) -
     bends_d = [e for e in design if e["kind"] == "B"]
     measured_deg = np.array([e["angle_deg"] for e in bends_m], dtype=float)
     reference_deg = np.array([e["angle_deg"] for e in bends_d], dtype=float)
+    if len(candidates) == 2 and is_symmetric(design):
+        # mirror bends cannot be told apart: average them (independent of the scan's pose)
+        measured_deg = 0.5 * (measured_deg + measured_deg[::-1])
+        direction = "symmetric"
     return Match(direction=direction, elements=els, measured_deg=measured_deg,
                  reference_deg=reference_deg, deviation_deg=measured_deg - reference_deg,
                  radius_mm=np.array([e.get("radius_mm", np.nan) for e in bends_m], dtype=float),
-                 rotation_deg=np.array([e.get("rotation_deg", 0.0) for e in bends_m], dtype=float))
+                 rotation_deg=np.array([e.get("rotation_deg", 0.0) for e in bends_m], dtype=float),
+                 as_scanned_deg=np.array([e["angle_deg"] for e in measured if e["kind"] == "B"],
+                                         dtype=float))
 
 
 def outlier_parts(deviation_deg: np.ndarray, outlier_deg: float) -> np.ndarray:

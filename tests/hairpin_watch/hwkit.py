@@ -52,16 +52,17 @@ def with_angles(elements: list[dict[str, Any]], angles_deg) -> list[dict[str, An
 
 
 def write_part(path: Path, angles_deg, *, design: Path = PAPER, seed: int = 0,
-               triangles: int | None = 50_000) -> str:
-    """Write a scan of the design bent to ``angles_deg``; returns its sha256."""
+               triangles: int | None = 50_000, point_cloud: bool = False) -> str:
+    """Write a scan of the design bent to ``angles_deg`` (format by suffix); returns its
+    sha256. The file appears complete (written beside it, renamed in)."""
     from geometry import synth
 
     d = design_dict(design)
     elements = with_angles(d["elements"], angles_deg)
     wire_mm = synth.scanned_wire(d["wire"])
     mesh = synth.sweep_mesh(elements, wire_mm, target_triangles=triangles)
-    result = synth.scan(mesh, seed=seed)
-    tmp = path.with_name(f".{path.name}.tmp")
+    result = synth.scan(mesh, seed=seed, point_cloud=point_cloud)
+    tmp = path.with_name(f".tmp-{path.name}")  # keeps the suffix: write_scan picks the format
     synth.write_scan(result, tmp)
     os.replace(tmp, path)
     return hashlib.sha256(path.read_bytes()).hexdigest()

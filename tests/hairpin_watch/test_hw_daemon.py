@@ -15,7 +15,13 @@ from hairpin_watch.program import validate_program
 from hwkit import PAPER, SPATIAL, comparable, design_dict, journal_rows, make_cell, programs, \
     seams, write_part
 
-ANGLE_TOL_DEG = 0.2   # geometry model vs the true bend angle of a synthetic scan
+ANGLE_TOL_DEG = 0.1   # geometry model vs the true bend angle of a synthetic scan
+
+
+def sym(angles_deg):
+    """The paper part reads the same from both ends: mirror bends are averaged."""
+    a = np.asarray(angles_deg, float)
+    return 0.5 * (a + a[::-1])
 
 
 def expected_bend_deg(target_deg, design=PAPER):
@@ -58,7 +64,7 @@ def test_run0_then_a_good_scan_gives_the_next_program(tmp_path):
     assert doc["run"] == 1 and doc["scans"] == [{"name": "part-0001.stl", "sha256": sha,
                                                  "left_out": False}]
     measured = np.array([c["measured_deg"] for c in doc["control"]])
-    np.testing.assert_allclose(measured, true_deg, atol=ANGLE_TOL_DEG)
+    np.testing.assert_allclose(measured, sym(true_deg), atol=ANGLE_TOL_DEG)
     dev = np.array([c["deviation_deg"] for c in doc["control"]])
     np.testing.assert_allclose(dev, measured - 60.0, atol=1e-6)
     target = np.array([c["target_deg"] for c in doc["control"]])
@@ -173,7 +179,7 @@ def test_parts_per_run_mean_outlier_and_run_names(tmp_path):
     feats = [json.loads(r["features"]) for r in rows[:4]]
     mean = np.mean([f["deviation_deg"] for f in feats[:3]], axis=0)
     np.testing.assert_allclose([c["deviation_deg"] for c in doc["control"]], mean, atol=1e-6)
-    np.testing.assert_allclose(mean, np.mean(parts[:3], axis=0) - 60, atol=ANGLE_TOL_DEG)
+    np.testing.assert_allclose(mean, sym(np.mean(parts[:3], axis=0)) - 60, atol=ANGLE_TOL_DEG)
     assert [r["outlier"] for r in rows] == [0, 0, 0, 1, 0]
     assert rows[4]["status"] == "accepted" and rows[4]["run"] == 0
     assert "p3-run-000000.stl left out" in (cell / "hairpin-watch.log").read_text()
@@ -292,3 +298,37 @@ def test_restart_replays_file_effects_of_a_committed_scan(tmp_path):
     assert [(o.name, o.status, o.recovered) for o in out] == [("c.stl", "accepted", True)]
     assert [r["name"] for r in journal_rows(cell)] == ["c.stl"]       # counted once
     assert sorted(programs(cell)) == [0, 1] and not any((cell / "inbox").iterdir())
+
+
+@pytest.mark.parametrize("suffix,cloud", [(".ply", False), (".xyz", True), (".pcd", True)])
+def test_mesh_and_point_cloud_formats(tmp_path, suffix, cloud):
+    cell = make_cell(tmp_path)
+    scan = cell / "inbox" / f"part{suffix}"
+    write_part(scan, [59.4, 59.3, 59.6], seed=80, point_cloud=cloud)
+    with Daemon(cell, log_to_stderr=False, **seams()) as d:
+        out = d.process_file(scan)
+    assert (out.status, out.program_run) == ("accepted", 1), out.reason
+    measured = [c["measured_deg"] for c in programs(cell)[1]["control"]]
+    np.testing.assert_allclose(measured, [59.5, 59.3, 59.5], atol=ANGLE_TOL_DEG)
+
+
+def test_symmetric_part_deviations_do_not_depend_on_the_pose(tmp_path):
+    """The paper part on the scanner in eight random poses: whichever end the geometry model
+    starts from, the program sees the mirror-averaged deviations."""
+    cell = make_cell(tmp_path, parts_per_run=8)
+    true_deg = np.array([59.0, 59.5, 60.3])
+    with Daemon(cell, log_to_stderr=False, **seams()) as d:
+        for seed in range(8):
+            scan = cell / "inbox" / f"pose-{seed}.stl"
+            write_part(scan, true_deg, seed=90 + seed)
+            d.process_file(scan)
+    feats = [json.loads(r["features"]) for r in journal_rows(cell)]
+    assert {f["direction"] for f in feats} == {"symmetric"}
+    as_scanned = np.array([f["as_scanned_deg"] for f in feats])
+    first_low = as_scanned[:, 0] < as_scanned[:, 2]
+    assert first_low.any() and not first_low.all()   # both ends came first on the scanner
+    for f in feats:
+        np.testing.assert_allclose(f["measured_deg"], sym(true_deg), atol=ANGLE_TOL_DEG)
+    doc = programs(cell)[1]
+    np.testing.assert_allclose([c["deviation_deg"] for c in doc["control"]],
+                               sym(true_deg) - 60, atol=ANGLE_TOL_DEG / 2)

@@ -221,3 +221,18 @@ def test_recorder_one_recording_per_day_and_decimation(tmp_path):
     v, f = decimate_mesh(soup_v, soup_f, 1.0)
     assert len(v) < len(soup_v) / 3 and 0 < len(f) <= len(box.faces)
     assert trimesh.Trimesh(v, f).area == pytest.approx(box.area, rel=0.1)
+
+
+def test_symmetric_design_averages_mirror_bends():
+    from geometry import synth
+
+    paper = design_dict(PAPER)["elements"]
+    assert matching.is_symmetric(paper) and not matching.is_symmetric(design_dict(SPATIAL)["elements"])
+    measured = [dict(e) for e in paper]
+    for e, a in zip([e for e in measured if e["kind"] == "B"], [59.0, 59.5, 60.4]):
+        e["angle_deg"] = a
+    for els in (measured, synth.reverse_elements(measured)):
+        m = matching.match_design(els, paper)
+        assert m.direction == "symmetric"
+        np.testing.assert_allclose(m.measured_deg, [59.7, 59.5, 59.7])
+        np.testing.assert_allclose(m.deviation_deg, [-0.3, -0.5, -0.3])
