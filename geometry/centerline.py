@@ -248,7 +248,14 @@ def _end_position(points: np.ndarray, anchor: np.ndarray, d: np.ndarray, reach_m
         pr = proj[np.linalg.norm(lat, axis=1) < reach_mm]
     if len(pr) < 20:
         return None
-    return float(np.quantile(pr, 0.998))
+    top = float(np.quantile(pr, 0.998))
+    # an end face (even a partial one) is a dense sheet of samples at the end: its mean is
+    # unbiased, while the top quantile of noisy samples sits ~3 sigma beyond the end
+    sheet = pr[pr > top - 0.06]
+    side = pr[(pr > top - 0.5) & (pr <= top - 0.2)]
+    if len(sheet) > 3.0 * (len(side) * 0.06 / 0.3) + 20:
+        return float(np.mean(sheet[np.abs(sheet - np.median(sheet)) < 0.04]))
+    return top
 
 
 def _dual_start(uv: np.ndarray, sec: np.ndarray, n_sec: int, start: tuple[float, float, float],

@@ -85,11 +85,13 @@ def _closest_points(l1: Line, l2: Line) -> tuple[np.ndarray, np.ndarray]:
     return l1.center + t1 * d1, l2.center + t2 * d2
 
 
-def fillet_radius(pts2: np.ndarray, theta: float) -> float:
+def fillet_radius(pts2: np.ndarray, theta: float) -> tuple[float, float]:
     """Centerline radius of a fillet between the x axis (in) and the line through 0 at angle theta.
 
     pts2: (m, 2) mm, the bend's points in the plane with the lines' intersection at the origin,
     the incoming line along -x -> 0, the outgoing along (cos theta, sin theta), theta in (0, pi).
+    Returns (rho_mm, standard error mm). A shallow bend's radius is ill-determined: the arc's
+    offset from the lines' corner is rho (1 / cos(theta / 2) - 1), 0.4 % of rho at 10 deg.
     """
     u1 = np.array([1.0, 0.0])
     u2 = np.array([math.cos(theta), math.sin(theta)])
@@ -115,7 +117,14 @@ def fillet_radius(pts2: np.ndarray, theta: float) -> float:
     k = int(np.argmin(vals))
     lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
     res = minimize_scalar(cost, bounds=(lo, hi), method="bounded", options={"xatol": 1e-5})
-    return float(res.x)
+    rho = float(res.x)
+    # standard error from the cost's curvature at the minimum (residual variance per point)
+    h = max(1e-3 * rho, 1e-3)
+    c0, cp, cm = cost(rho), cost(rho + h), cost(max(rho - h, 1e-3))
+    curv = (cp - 2.0 * c0 + cm) / (h * h)
+    var = c0 / max(len(pts2) - 1, 1)
+    se = math.sqrt(2.0 * var / curv) if curv > 0 else float("inf")
+    return rho, se
 
 
 def _nearest_arc(cl: WireCenterline, p: np.ndarray) -> float:
@@ -139,7 +148,7 @@ def _bend(cl: WireCenterline, r: Region, l1: Line, l2: Line, sel: np.ndarray) ->
     ey = np.cross(b, d1)
     sel = sel[cl.valid[sel]]
     rel = pts[sel] - v
-    rho = fillet_radius(np.stack([rel @ d1, rel @ ey], axis=1), theta)
+    rho, rho_se = fillet_radius(np.stack([rel @ d1, rel @ ey], axis=1), theta)
     tl = rho * math.tan(0.5 * theta)
     n_in = ey                                  # curvature direction at the entry
     center = v - tl * d1 + rho * n_in
@@ -154,14 +163,16 @@ def _bend(cl: WireCenterline, r: Region, l1: Line, l2: Line, sel: np.ndarray) ->
     along_w = float(np.mean(np.abs(np.sum(nrm * cl.a_w[ib], 1))))
     along_h = float(np.mean(np.abs(np.sum(nrm * cl.a_h[ib], 1))))
     axis = "w" if along_w > along_h else "h"
-    # curvature integral, signed in the bend plane, over the fillet's points
-    seg = np.arange(sel[0], sel[-1] + 1) if len(sel) else ib
-    nu = np.cross(b, cl.tangents[seg])
-    ds = np.gradient(cl.arc_mm)[seg]
-    integral = float(np.degrees(np.sum(np.sum(cl.curvature[seg] * nu, 1) * ds)))
+    # curvature integral, signed in the bend plane: the turning of the smoothed tangent across
+    # the bend, 3 mm past each end of the arc (the smoothing spreads the curvature ~1.5 mm)
+    step = max(float(np.median(np.diff(cl.arc_mm))), 1e-3)
+    seg = np.arange(max(ib[0] - int(3.0 / step), 0), min(ib[-1] + int(3.0 / step) + 1, len(pts)))
+    tt = cl.tangents[seg]
+    phi = np.unwrap(np.arctan2(tt @ ey, tt @ d1))
+    integral = float(np.degrees(phi[-1] - phi[0]))
     return dict(theta=theta, rho=rho, tl=tl, v=v, d1=d1, d2=d2, n_in=n_in, n_out=n_out,
                 axis=axis, extent=cl.width_mm if axis == "w" else cl.height_mm,
-                integral=integral, axis_alignment=max(along_w, along_h),
+                integral=integral, axis_alignment=max(along_w, along_h), rho_se=rho_se,
                 t_in=v - tl * d1, t_out=v + tl * d2)
 
 
@@ -245,7 +256,8 @@ def elements(cl: WireCenterline, regs: list[Region]) -> tuple[list[dict[str, Any
                         "centerline_radius_mm": bi["rho"], "axis": bi["axis"],
                         "rotation_deg": bi["rotation"],
                         "bend_angle_integral_deg": bi["integral"],
-                        "arc_length_mm": bi["rho"] * bi["theta"]})
+                        "arc_length_mm": bi["rho"] * bi["theta"],
+                        "radius_se_mm": bi["rho_se"]})
     extras = {"lines": lines, "bends": bend_info}
     return out, extras
 
