@@ -45,7 +45,7 @@ from hairpin_watch.matching import Match, MatchError, match_design, run_deviatio
 from hairpin_watch.measure import BadScan, Measurement, measure_file
 from hairpin_watch.recording import Recorder
 
-RUN_IN_NAME = re.compile(r"run-(\d+)", re.IGNORECASE)
+RUN_IN_NAME = re.compile(r"(?<![a-z0-9])run-(\d+)", re.IGNORECASE)  # not "rerun-5"
 
 
 @dataclass

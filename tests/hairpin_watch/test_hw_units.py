@@ -236,3 +236,13 @@ def test_symmetric_design_averages_mirror_bends():
         assert m.direction == "symmetric"
         np.testing.assert_allclose(m.measured_deg, [59.7, 59.5, 59.7])
         np.testing.assert_allclose(m.deviation_deg, [-0.3, -0.5, -0.3])
+
+
+def test_run_from_the_file_name():
+    from hairpin_watch.daemon import run_from_name
+
+    assert run_from_name("part-run-000012-a.stl") == 12
+    assert run_from_name("RUN-3_cellA.ply") == 3
+    assert run_from_name("2026-12-13_run-7.stl") == 7
+    assert run_from_name("scan-0001.stl") is None
+    assert run_from_name("rerun-5.stl") is None
