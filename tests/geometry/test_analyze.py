@@ -62,12 +62,14 @@ def test_reverse_gives_reversed_list(tmp_path):
     assert np.allclose(rev.centerline_mm[-1], fwd.centerline_mm[0], atol=0.01)
 
 
-@pytest.mark.parametrize("kind", ["pcd", "xyz", "obj"])
+@pytest.mark.parametrize("kind", ["pcd", "xyz", "obj", "ply_mesh", "stl_ascii"])
 def test_other_formats(tmp_path, kind):
     els, wire = accuracy.CASES["paper_3x60"]
+    mesh_kind = kind in ("obj", "ply_mesh", "stl_ascii")
     result = synth.scan(_mesh("paper_3x60"), seed=2, sigma_mm=0.01, holes=4, random_pose=True,
-                        point_cloud=kind != "obj", n_points=80_000)
-    path = synth.write_scan(result, tmp_path / f"part.{kind}")
+                        point_cloud=not mesh_kind, n_points=80_000)
+    suffix = {"ply_mesh": "ply", "stl_ascii": "stl"}.get(kind, kind)
+    path = synth.write_scan(result, tmp_path / f"part.{suffix}", ascii=kind == "stl_ascii")
     err = accuracy.compare(analyze_file(path), els, wire, result.pose)
     assert accuracy.within_bounds(err) == [], err
 
@@ -99,3 +101,13 @@ def test_clean_cad_mesh_is_nearly_exact(name):
     assert err["kinds_ok"] and err["axes_ok"]
     assert err["angle_deg"] < 0.002 and err["radius_mm"] < 0.01 and err["length_mm"] < 0.05
     assert err["centerline_rms_mm"] < 0.002 and err["rotation_deg"] < 0.01
+
+
+def test_straight_wire_is_one_straight(tmp_path):
+    els = [{"kind": "S", "length_mm": 80.0}]
+    wire = accuracy.PAPER_WIRE
+    mesh = synth.sweep_mesh(els, synth.scanned_wire(wire), target_triangles=60_000)
+    result = synth.scan(mesh, seed=4, sigma_mm=0.01, holes=3)
+    a = analyze_file(synth.write_scan(result, tmp_path / "straight.stl"))
+    assert [e["kind"] for e in a.elements] == ["S"]
+    assert a.elements[0]["length_mm"] == pytest.approx(80.0, abs=0.1)
