@@ -27,7 +27,11 @@ from geometry.errors import ScanError
 from geometry.section import box_poses, fit_ideal_section, fit_poses, rr_distance
 
 #: refinement schedule: (section spacing mm, surface samples used); exponentially denser
-SCHEDULE = ((2.0, 10_000), (1.0, 16_000), (0.5, 40_000), (0.25, 400_000))
+SCHEDULE = ((2.0, 20_000), (1.0, 20_000), (1.0, 16_000), (0.5, 40_000), (0.25, 400_000))
+#: the first passes place boxes only (their cuts are too oblique for the section model); the
+#: second one already unbends about the first one's curvature, which tight bends need
+N_BOX_PASSES = 2
+BOX_SLAB_MM = 0.35
 END_TRIM_MM = 2.0
 END_FIT_MM = 6.0
 END_DEV_MM = 0.015
@@ -188,7 +192,8 @@ def transport_frame(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def section_coordinates(points: np.ndarray, samples: np.ndarray, t: np.ndarray, k: np.ndarray,
-                        e1: np.ndarray, e2: np.ndarray, spacing_mm: float, reach_mm: float
+                        e1: np.ndarray, e2: np.ndarray, spacing_mm: float, reach_mm: float,
+                        slab_mm: float | None = None
                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Assign surface samples (m, 3) to their nearest centerline sample and map them into its plane.
 
@@ -210,7 +215,7 @@ def section_coordinates(points: np.ndarray, samples: np.ndarray, t: np.ndarray, 
     # exact unbending about the local curvature center (stable form, -> un for kap -> 0)
     un2 = (2.0 * un - kap * (un * un + a * a)) / (1.0 + np.sqrt((1.0 - kap * un) ** 2 + (kap * a) ** 2))
     inplane = d - a[:, None] * tt + (un2 - un)[:, None] * n
-    slab = np.abs(a) <= 0.75 * spacing_mm
+    slab = np.abs(a) <= (0.75 * spacing_mm if slab_mm is None else slab_mm)
     uv = np.stack([np.sum(inplane * e1[sec], axis=1), np.sum(inplane * e2[sec], axis=1)], 1)
     return uv[slab], sec[slab], idx[slab]
 
@@ -256,6 +261,17 @@ def _end_position(points: np.ndarray, anchor: np.ndarray, d: np.ndarray, reach_m
     if len(sheet) > 3.0 * (len(side) * 0.06 / 0.3) + 20:
         return float(np.mean(sheet[np.abs(sheet - np.median(sheet)) < 0.04]))
     return top
+
+
+def _long_runs(mask: np.ndarray, min_len: int) -> np.ndarray:
+    """(n,) bool: the True runs of mask that are at least min_len long."""
+    edges = np.diff(np.r_[0, mask.astype(int), 0])
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    out = np.zeros(len(mask), bool)
+    for a, b in zip(starts, ends):
+        if b - a >= min_len:
+            out[a:b] = True
+    return out
 
 
 def _dual_start(uv: np.ndarray, sec: np.ndarray, n_sec: int, start: tuple[float, float, float],
@@ -318,11 +334,15 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
         if pass_no == 0:
             k = np.zeros_like(k)        # the graph guess is too rough for curvature
         e1, e2 = transport_frame(t)
-        reach = 6.0 if pass_no == 0 else (math.hypot(ideal[0], ideal[1]) + 0.6 if ideal else
+        reach = 6.0 if pass_no < N_BOX_PASSES else (math.hypot(ideal[0], ideal[1]) + 0.6 if ideal else
                                           math.hypot(hw0, hh0) + 1.0)
-        uv, sec, used = section_coordinates(pts, samples, t, k, e1, e2, spacing, reach)
+        # box passes: thin slabs, so that a cut through a tight bend stays a section
+        uv, sec, used = section_coordinates(pts, samples, t, k, e1, e2, spacing, reach,
+                                            BOX_SLAB_MM if pass_no < N_BOX_PASSES else None)
+        if DEBUG:
+            globals().setdefault("_PASSES", []).append(dict(samples=samples, spacing=spacing))
         n_sec = len(samples)
-        if pass_no == 0:
+        if pass_no < N_BOX_PASSES:
             # boxes only: the graph guess's cuts are too oblique for a section model
             center, theta, ext, cnt = box_poses(uv, sec, n_sec)
             valid = cnt >= 10
@@ -331,12 +351,20 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
             hw0, hh0 = 0.5 * np.percentile(ext[valid], 25, axis=0)
             if not (0.3 < hh0 and hw0 < 12.0):
                 raise ScanError(f"{name}: cross-section {2 * hw0:.2f} x {2 * hh0:.2f} mm is no wire")
+            # an oblique cut (a corner the guess cuts short) has a box far larger than the wire's
+            big = (ext[:, 0] > 1.6 * 2 * hw0) | (ext[:, 1] > 1.6 * 2 * hh0)
+            valid &= ~big
             centers = samples + center[:, :1] * e1 + center[:, 1:] * e2
+            iv = np.flatnonzero(valid)
+            if len(iv) > 9:
+                # box centers are coarse: a quadratic over ~4 mm keeps arcs and calms the noise
+                win = min(max(int(round(2.0 / spacing)) * 2 + 1, 5), (len(iv) // 2) * 2 - 1)
+                centers[iv] = savgol_filter(centers[iv], win, 2, axis=0, mode="interp")
             vc = centers[valid]
             prev_aw = (samples, np.cos(theta)[:, None] * e1 + np.sin(theta)[:, None] * e2)
             poly = np.concatenate([_leg_end(vc[::-1], pts, math.hypot(hw0, hh0) + 0.5)[None], vc,
                                    _leg_end(vc, pts, math.hypot(hw0, hh0) + 0.5)[None]])
-            stages[f"pass_{spacing:g}mm"] = time.perf_counter() - tic
+            stages[f"pass{pass_no}_{spacing:g}mm"] = time.perf_counter() - tic
             tic = time.perf_counter()
             continue
         if ideal is None:
@@ -375,7 +403,7 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
         cs, sn = np.cos(theta)[sec], np.sin(theta)[sec]
         dd = uv - center[sec]
         q = np.stack([cs * dd[:, 0] + sn * dd[:, 1], -sn * dd[:, 0] + cs * dd[:, 1]], 1)
-        final = pass_no > 1
+        final = pass_no > N_BOX_PASSES
         hw, hh, r, srms = fit_ideal_section(q[sel], *start, iterations=8 if final else 12,
                                             max_points=30_000 if final else 40_000)
         if hh > hw:                    # width is the larger side
@@ -393,7 +421,7 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
         dd = uv - center[sec]
         q = np.stack([cs * dd[:, 0] + sn * dd[:, 1], -sn * dd[:, 0] + cs * dd[:, 1]], 1)
         res_all = rr_distance(q, hw, hh, r)[0]
-        off = np.abs(res_all) > (0.6 if pass_no == 1 else 0.2)
+        off = np.abs(res_all) > (0.6 if pass_no == N_BOX_PASSES else 0.2)
         alive[gidx[used[off]]] = False
         # a cut through an end face sees points inside the contour: no section
         deep = np.bincount(sec, weights=(res_all < -0.1).astype(float), minlength=n_sec)
@@ -418,8 +446,12 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
             win = min(max(int(round(0.75 / spacing)) * 2 + 1, 5), (len(iv) // 2) * 2 - 1)
             sm = savgol_filter(centers[iv], win, 3, axis=0, mode="interp")
             dev = np.linalg.norm(centers[iv] - sm, axis=1)
-            lim = max(6.0 * float(np.median(dev)), 0.3 if pass_no == 1 else 0.04)
+            lim = max(6.0 * float(np.median(dev)), 0.3 if pass_no == N_BOX_PASSES else 0.04)
             valid[iv[dev > lim]] = False
+        if DEBUG and "DBG_RANGE" in globals():
+            a_s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(samples, axis=0), axis=1))]
+            w_ = (a_s > DBG_RANGE[0]) & (a_s < DBG_RANGE[1])
+            print("  range", spacing, "valid", valid[w_].astype(int), "inside", inside[w_].astype(int), "nin", nin[w_], "rms", rms[w_].round(3), "deep", deep_frac[w_].round(2), "shift", np.linalg.norm(center[w_], axis=1).round(3))
         aw3 = np.cos(theta)[:, None] * e1 + np.sin(theta)[:, None] * e2
         prev_aw = (samples, aw3)
         vc = centers[valid]
@@ -437,7 +469,7 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
             ends.append(anchor + max(ext or 0.0, 0.0) * d)
         vc = vc[len(vc) - kept[0]: kept[1]]
         poly = np.concatenate([ends[0][None], vc, ends[1][None]])
-        stages[f"pass_{schedule[pass_no][0]:g}mm"] = time.perf_counter() - tic
+        stages[f"pass{pass_no}_{schedule[pass_no][0]:g}mm"] = time.perf_counter() - tic
         tic = time.perf_counter()
     # final: drop sections within END_TRIM_MM of the ends, rebuild the ends from the tangents
     arc_s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(samples, axis=0), axis=1))]
