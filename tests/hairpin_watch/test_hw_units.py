@@ -2,7 +2,9 @@
 from __future__ import annotations
 
 import json
+import sys
 import threading
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,7 +14,7 @@ from hairpin_watch.design import load_design
 from hairpin_watch.errors import UserError
 from hairpin_watch.journal import Journal
 
-from hwkit import PAPER, REPO, SPATIAL, design_dict
+from hwkit import PAPER, SPATIAL, design_dict
 
 
 # --------------------------------------------------------------------------------- config
@@ -203,7 +205,7 @@ def test_recorder_one_recording_per_day_and_decimation(tmp_path):
     rrds = sorted(tmp_path.glob("*.rrd"))
     assert [p.name for p in rrds] == ["c9-2026-12-13.rrd", "c9-2026-12-14.rrd"]
     for path, day in zip(rrds, ("2026-12-13", "2026-12-14")):
-        bin_ = REPO / ".venv" / "bin" / "rerun"
+        bin_ = Path(sys.executable).parent / "rerun"
         assert subprocess.run([bin_, "rrd", "verify", path], capture_output=True).returncode == 0
         printed = subprocess.run([bin_, "rrd", "print", path], capture_output=True,
                                  text=True).stdout

@@ -7,7 +7,9 @@ import os
 import shutil
 import signal
 import subprocess
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,7 +17,7 @@ import pytest
 from hairpin_watch.daemon import Daemon
 from hairpin_watch.program import validate_program
 
-from hwkit import REPO, Running, comparable, entity_columns, journal_rows, make_cell, programs, \
+from hwkit import Running, comparable, entity_columns, journal_rows, make_cell, programs, \
     read_series, read_texts, seams, start_daemon, wait_for, wait_started, write_part
 
 SMALL = 50_000   # triangles of the many-file scans (the geometry model needs ~50k)
@@ -212,7 +214,8 @@ def test_sigterm_leaves_a_verified_recording_with_the_series(tmp_path):
     rrds = sorted((cell / "recordings").glob("*.rrd"))
     day = time.strftime("%Y-%m-%d")
     assert [p.name for p in rrds] == [f"rec-{day}.rrd"]
-    verify = subprocess.run([str(REPO / ".venv" / "bin" / "rerun"), "rrd", "verify", str(rrds[0])],
+    rerun_cli = Path(sys.executable).parent / "rerun"
+    verify = subprocess.run([str(rerun_cli), "rrd", "verify", str(rrds[0])],
                             capture_output=True, text=True, timeout=120)
     assert verify.returncode == 0, verify.stderr
     series = read_series(rrds)
