@@ -9,6 +9,14 @@ Service use: ``Daemon(cell_dir).run()`` watches ``inbox/`` with watchdog (native
 polling observer when cell.toml says ``observer = "polling"``) until :meth:`Daemon.stop` or
 SIGTERM/SIGINT, then finishes the scan in hand, flushes the recording and returns.
 
+Public API: ``Daemon(cell_dir, *, metamodel=None, measure=measure_file, log_to_stderr=True)``;
+``.start()`` (lock the cell, replay file effects, run 0), ``.process_file(path) -> Outcome | None``,
+``.process_backlog()``, ``.run(install_signals=True, on_ready=None) -> 0``, ``.stop()``,
+``.close()``; attributes ``config`` (CellConfig), ``design``, ``journal``, ``recorder``.
+``Outcome``: name, sha256, status (accepted | rejected | duplicate), run, reason, kind (reject
+kind: empty, wrong-format, unreadable, another-part, implausible-deviation, unknown-run,
+duplicate, internal-error), program_run (the run whose program this scan completed), recovered.
+
 Exactly-once: a scan's journal row and the program it completes are committed in one SQLite
 transaction *before* any file is moved or written; the file effects are idempotent and replayed
 from the journal at start (program files rewritten from their stored documents; a known file still

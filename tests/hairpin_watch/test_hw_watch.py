@@ -89,7 +89,7 @@ def test_fifty_scans_at_once_all_processed_in_order(tmp_path):
         wait_for(_accepted(cell, 50), timeout_s=180)
     rows = journal_rows(cell)
     assert [r["name"] for r in rows] == names
-    assert all(r["status"] == "accepted" for r in rows)
+    assert [(r["name"], r["error"]) for r in rows if r["status"] != "accepted"] == []
     assert [r["run"] for r in rows] == list(range(50))
     assert sorted(programs(cell)) == list(range(51))
 
