@@ -562,7 +562,13 @@ class Daemon:
                 signal.signal(sig, lambda *_: self._stop.set())
         self.start()
         observer = self._observer()
-        observer.start()  # before the backlog: a file landing in between is seen by both
+        try:
+            observer.start()  # before the backlog: a file landing in between is seen by both
+        except OSError as exc:  # e.g. inotify watch/instance limits: poll rather than stop
+            self._event("WARN", f"native observer failed ({exc}); falling back to polling")
+            self.config.watch["observer"] = "polling"
+            observer = self._observer()
+            observer.start()
         try:
             self._event("INFO", f"watching {self.inbox} ({self.config.watch['observer']} "
                         f"observer); backlog first")
