@@ -1,7 +1,7 @@
 """Daemon latency: from a complete scan file in the inbox to its program on disk.
 
 A temporary cell for the paper's part (one part per run, so every scan makes a program), the real
-daemon with its native watchdog observer in a thread, N simulated scans of ~170k triangles
+daemon with its native watchdog observer in a thread, N simulated scans of ~170k triangles (after the holes)
 (geometry.synth: noise, holes, random pose). Each scan is written beside the inbox and renamed in
 (complete at that instant: t0); the latency ends when params/run-<i+1>.json exists (it is renamed
 into place after its fsync, so existing = complete). Prints p50, p95 and the stages.
@@ -49,7 +49,8 @@ def make_scans(folder: Path, n: int, triangles: int) -> list[Path]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scans", type=int, default=12)
-    ap.add_argument("--triangles", type=int, default=170_000)
+    ap.add_argument("--triangles", type=int, default=177_000,
+                    help="swept mesh size; holes cut ~3.5 %% away, leaving ~170k in the scan")
     ap.add_argument("--timeout", type=float, default=30.0, help="per scan, s")
     args = ap.parse_args()
 
