@@ -27,7 +27,7 @@ from geometry.errors import ScanError
 from geometry.section import box_poses, fit_ideal_section, fit_poses, rr_distance
 
 #: refinement schedule: (section spacing mm, surface samples used); exponentially denser
-SCHEDULE = ((2.0, 20_000), (1.0, 20_000), (1.0, 16_000), (0.5, 40_000), (0.25, 400_000))
+SCHEDULE = ((2.0, 20_000), (1.0, 20_000), (1.0, 16_000), (1.0, 20_000), (0.5, 40_000), (0.25, 400_000))
 #: the first passes place boxes only (their cuts are too oblique for the section model); the
 #: second one already unbends about the first one's curvature, which tight bends need
 N_BOX_PASSES = 2
@@ -340,7 +340,7 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
         uv, sec, used = section_coordinates(pts, samples, t, k, e1, e2, spacing, reach,
                                             BOX_SLAB_MM if pass_no < N_BOX_PASSES else None)
         if DEBUG:
-            globals().setdefault("_PASSES", []).append(dict(samples=samples, spacing=spacing))
+            globals().setdefault("_PASSES", []).append(dict(samples=samples, spacing=spacing, uv=uv, sec=sec, k=k, t=t))
         n_sec = len(samples)
         if pass_no < N_BOX_PASSES:
             # boxes only: the graph guess's cuts are too oblique for a section model
@@ -396,7 +396,7 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
             start = ideal
             # the start is good to ~0.05 mm now: points far off the contour never get weight
             center, theta, rms, nin = fit_poses(uv, sec, n_sec, *ideal, np.zeros((n_sec, 2)), theta0,
-                                                iterations=5, clips_mm=(0.3, 0.15, 0.08, 0.06))
+                                                iterations=6, clips_mm=(0.5, 0.3, 0.15, 0.08, 0.06))
             sel = slice(None)
         # step 6 (every pass: the ideal section converges along with the centerline)
         # step 6: the ideal section from all points in their sections' frames
@@ -446,14 +446,16 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
             win = min(max(int(round(0.75 / spacing)) * 2 + 1, 5), (len(iv) // 2) * 2 - 1)
             sm = savgol_filter(centers[iv], win, 3, axis=0, mode="interp")
             dev = np.linalg.norm(centers[iv] - sm, axis=1)
-            lim = max(6.0 * float(np.median(dev)), 0.3 if pass_no == N_BOX_PASSES else 0.04)
+            # (a cubic over more than ~2 mm departs from a tight bend: lenient at coarse spacing)
+            lim = max(6.0 * float(np.median(dev)), 0.04 if win * spacing <= 2.0 else 0.3)
             valid[iv[dev > lim]] = False
         if DEBUG and "DBG_RANGE" in globals():
             a_s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(samples, axis=0), axis=1))]
             w_ = (a_s > DBG_RANGE[0]) & (a_s < DBG_RANGE[1])
             print("  range", spacing, "valid", valid[w_].astype(int), "inside", inside[w_].astype(int), "nin", nin[w_], "rms", rms[w_].round(3), "deep", deep_frac[w_].round(2), "shift", np.linalg.norm(center[w_], axis=1).round(3))
         aw3 = np.cos(theta)[:, None] * e1 + np.sin(theta)[:, None] * e2
-        prev_aw = (samples, aw3)
+        # later passes start each cut's orientation from the nearest good cut of this one
+        prev_aw = (samples[valid], aw3[valid])
         vc = centers[valid]
         # step 9 (each pass): the legs' ends from the tangent line and where the samples stop
         reach = math.hypot(ideal[0], ideal[1]) + 0.3
@@ -497,7 +499,7 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
     inside = (arc_u >= arc_m[0] - 1e-9) & (arc_u <= arc_m[-1] + 1e-9)
     out_valid = (dist < 0.6 * spacing) & inside
     out_rms = np.where(out_valid, rms[keep][j], np.nan)
-    aw = prev_aw[1][keep][j]
+    aw = aw3[keep][j]
     aw = aw - np.sum(aw * t, 1, keepdims=True) * t
     aw /= np.linalg.norm(aw, axis=1, keepdims=True)
     th = np.arctan2(np.sum(aw * e2, 1), np.sum(aw * e1, 1))
