@@ -46,12 +46,13 @@ import numpy as np
 
 from hairpin_watch import control, program
 from hairpin_watch.config import FOLDERS, CellConfig, load_config
-from hairpin_watch.design import Design, load_design
+from hairpin_watch.design import Design
 from hairpin_watch.errors import UserError
 from hairpin_watch.journal import Journal, row_json, utc_now
 from hairpin_watch.matching import Match, MatchError, match_design, run_deviation
 from hairpin_watch.measure import BadScan, Measurement, measure_file
 from hairpin_watch.recording import Recorder
+from hairpin_watch.reference import load_any_design
 
 RUN_IN_NAME = re.compile(r"(?<![a-z0-9])run-(\d+)", re.IGNORECASE)  # not "rerun-5"
 
@@ -108,7 +109,7 @@ class Daemon:
         for folder in FOLDERS:
             if not self.config.folder(folder).is_dir():
                 raise UserError(f"{self.cell_dir}: folder {folder}/ is missing (run init again)")
-        self.design: Design = load_design(self.config.design_path)
+        self.design: Design = load_any_design(self.config.design_path)  # JSON or a CAD STL
         self.inbox = self.config.folder("inbox")
         self.params = self.config.folder("params")
         self.measure = measure

@@ -89,6 +89,13 @@ def test_design_from_a_cad_stl(tmp_path):
     for key in ("width_mm", "height_mm"):   # conductor = what the CAD shows - 2 x coating
         assert got["wire"][key] == pytest.approx(d["wire"][key], abs=0.05)
     assert got["wire"]["coating_mm"] == 0.1
+    # cell.toml may name the CAD model itself: the daemon analyzes it at start
+    toml = cell / "cell.toml"
+    toml.write_text(toml.read_text().replace('design = "design.json"', f'design = "{stl}"'))
+    hw("watch", cell, "--once")
+    run0 = json.loads((cell / "params" / "next.json").read_text())
+    assert run0["part"] == "paper_cad" and len(run0["operations"]) == 3
+    np.testing.assert_allclose([op["die_radius_mm"] for op in run0["operations"]], 4.0, atol=0.25)
 
 
 def test_samples_cell_toml_and_systemd_unit(tmp_path):
