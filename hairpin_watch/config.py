@@ -46,6 +46,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "dead_band_deg": 0.0,
         "max_deviation_deg": 10.0,
         "outlier_deg": 1.0,
+        "symmetric_parts": "average",
     },
     "watch": {
         "observer": "native",
@@ -68,7 +69,11 @@ COMMENTS: dict[str, str] = {
     "control": "Run-by-run control law (paper eq. 1): target -= gain * deviation. A deviation whose\n"
                "magnitude is below dead_band_deg is ignored. A scan with a deviation above\n"
                "max_deviation_deg is rejected as implausible. A part whose deviation is more than\n"
-               "outlier_deg from the run's median (3 parts or more) is left out of the mean.",
+               "outlier_deg from the run's median (3 parts or more) is left out of the mean.\n"
+               "symmetric_parts: for a design that reads the same from both ends, \"average\" the\n"
+               "mirror bends (a scan cannot tell its first bend from its last), or trust the order\n"
+               "the geometry model reports (\"as-scanned\": only with a fixture that always holds\n"
+               "the part the same way on the scanner).",
     "watch": "observer: \"native\" (inotify) or \"polling\" (network shares send no inotify events).\n"
              "A scan is taken on a close-after-write event, or when its size and mtime stay unchanged\n"
              "for settle_s. Files matching ignore_patterns are never touched.",
@@ -107,8 +112,8 @@ class CellConfig:
         return {k: float(v) for k, v in self.data["material"].items()}
 
     @property
-    def control(self) -> dict[str, float]:
-        return {k: float(v) for k, v in self.data["control"].items()}
+    def control(self) -> dict[str, Any]:
+        return {k: v if isinstance(v, str) else float(v) for k, v in self.data["control"].items()}
 
     @property
     def watch(self) -> dict[str, Any]:
@@ -168,6 +173,9 @@ def _check(data: dict[str, Any], source: str) -> dict[str, dict[str, Any]]:
     for key in ("dead_band_deg", "max_deviation_deg", "outlier_deg"):
         if c[key] < 0:
             raise UserError(f"{source}: control.{key} must not be negative")
+    if c["symmetric_parts"] not in ("average", "as-scanned"):
+        raise UserError(f"{source}: control.symmetric_parts must be \"average\" or "
+                        f"\"as-scanned\", got {c['symmetric_parts']!r}")
     if w["observer"] not in ("native", "polling"):
         raise UserError(f"{source}: watch.observer must be \"native\" or \"polling\", "
                         f"got {w['observer']!r}")

@@ -321,7 +321,8 @@ class Daemon:
                     "wrong-format" if reason.startswith("wrong format") else "unreadable")
             raise Rejected(kind, reason) from None
         try:
-            match = match_design(measurement.elements, self.design.elements)
+            match = match_design(measurement.elements, self.design.elements,
+                                 symmetric=self.config.control["symmetric_parts"])
         except MatchError as exc:
             raise Rejected("another-part", str(exc)) from None
         limit = self.config.control["max_deviation_deg"]

@@ -107,8 +107,11 @@ def _score(measured: list[dict[str, Any]], design: list[dict[str, Any]]) -> tupl
     return score + 1000.0 * len(mismatches), mismatches
 
 
-def match_design(measured: list[dict[str, Any]], design: list[dict[str, Any]]) -> Match:
-    """Match measured elements to the design's in the better direction; MatchError otherwise."""
+def match_design(measured: list[dict[str, Any]], design: list[dict[str, Any]], *,
+                 symmetric: str = "average") -> Match:
+    """Match measured elements to the design's in the better direction; MatchError otherwise.
+    ``symmetric``: "average" mirror bends of a design that is its own reverse, or keep the
+    order the geometry model gave ("as-scanned")."""
     want = _pattern(design)
     got = _pattern(measured)
     if len(measured) != len(design) or got not in (want, want[::-1]):
@@ -130,7 +133,7 @@ def match_design(measured: list[dict[str, Any]], design: list[dict[str, Any]]) -
     bends_d = [e for e in design if e["kind"] == "B"]
     measured_deg = np.array([e["angle_deg"] for e in bends_m], dtype=float)
     reference_deg = np.array([e["angle_deg"] for e in bends_d], dtype=float)
-    if len(candidates) == 2 and is_symmetric(design):
+    if len(candidates) == 2 and symmetric == "average" and is_symmetric(design):
         # mirror bends cannot be told apart: average them (independent of the scan's pose)
         measured_deg = 0.5 * (measured_deg + measured_deg[::-1])
         direction = "symmetric"

@@ -25,7 +25,7 @@ def test_config_roundtrip_and_errors(tmp_path):
     cfg = config.load_config(tmp_path)
     assert (cfg.name, cfg.parts_per_run) == ("c7", 6)
     assert cfg.control == {"gain": 0.5, "dead_band_deg": 0.05, "max_deviation_deg": 10.0,
-                           "outlier_deg": 1.0}
+                           "outlier_deg": 1.0, "symmetric_parts": "average"}
     assert cfg.watch["observer"] == "polling"
     assert cfg.watch["ignore_patterns"] == ["*.tmp", "*.part", ".*", "*~"]
     assert "# Run-by-run control law" in path.read_text()
@@ -238,6 +238,9 @@ def test_symmetric_design_averages_mirror_bends():
         assert m.direction == "symmetric"
         np.testing.assert_allclose(m.measured_deg, [59.7, 59.5, 59.7])
         np.testing.assert_allclose(m.deviation_deg, [-0.3, -0.5, -0.3])
+    kept = matching.match_design(measured, paper, symmetric="as-scanned")
+    assert kept.direction == "forward"
+    np.testing.assert_allclose(kept.measured_deg, [59.0, 59.5, 60.4])
 
 
 def test_run_from_the_file_name():
