@@ -125,7 +125,7 @@ def test_bad_files_through_the_observer_and_good_ones_around_them(tmp_path):
 
 def test_polling_observer(tmp_path):
     cell = make_cell(tmp_path, observer="polling",
-                     watch={"poll_interval_s": 0.2, "settle_s": 0.6})
+                     watch={"poll_interval_s": 0.2, "settle_s": 1.0})
     staging = tmp_path / "s"
     staging.mkdir()
     sha = write_part(staging / "p.stl", [59.5, 59.5, 59.5], seed=8)
