@@ -334,10 +334,12 @@ def merge_recordings(paths: list[Path], out: Path) -> Path | None:
 
 def run_demo(folder: Path, *, runs: int, parts_per_run: int, design_path: Path = PAPER_DESIGN,
              wires=PAPER_WIRES, batch_changes: list[str] | None = None, seed: int = 0,
-             progress: Callable[[str], None] = print, run_timeout_s: float | None = None
-             ) -> dict[str, Any]:
+             progress: Callable[[str], None] = print, run_timeout_s: float | None = None,
+             keep_scans: bool = True) -> dict[str, Any]:
     """The whole demo; returns the --json document plus ``results`` (WireResult list).
-    Wire i's virtual cell gets seed ``seed + i`` (each batch scatters in its own way)."""
+    Wire i's virtual cell gets seed ``seed + i`` (each batch scatters in its own way).
+    keep_scans False deletes the archived scans at the end (about 6 MB each); programs,
+    journal, recording, truth log and plot stay."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     timeout_s = run_timeout_s or 90.0 + 20.0 * parts_per_run
@@ -358,6 +360,15 @@ def run_demo(folder: Path, *, runs: int, parts_per_run: int, design_path: Path =
 
     changed = sorted({parse_batch_change(c).run for c in batch_changes or []})
     plot = plot_convergence(results, folder / "convergence.png", batch_change_runs=changed)
+    if not keep_scans:
+        freed = 0
+        for res in results:
+            for scan in (res.cell_dir / "archive").glob("*"):
+                if scan.is_file():
+                    freed += scan.stat().st_size
+                    scan.unlink()
+        progress(f"archived scans deleted from the temporary folder ({freed / 1e6:.0f} MB; "
+                 f"--folder or --keep-scans keeps them)")
     recording = merge_recordings([r.recording for r in results], folder / "demo.rrd")
     return {
         "wires": [{"wire": r.wire,

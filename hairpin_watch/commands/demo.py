@@ -31,6 +31,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--batch-change", action="extend", nargs="+", default=[], metavar="RUN:SPEC",
                    help="pass an unannounced batch change to every wire's virtual cell")
     p.add_argument("--seed", type=int, default=0, help="seed of the virtual cell (default 0)")
+    p.add_argument("--keep-scans", action="store_true",
+                   help="keep the archived scans in a temporary folder too (~6 MB each; "
+                        "with --folder they are always kept)")
     p.set_defaults(func=run)
 
 
@@ -60,7 +63,7 @@ def run(args) -> int:
 
     out = demo.run_demo(folder, runs=runs, parts_per_run=parts, design_path=design_path,
                         wires=wires, batch_changes=args.batch_change, seed=args.seed,
-                        progress=progress)
+                        progress=progress, keep_scans=bool(args.folder) or args.keep_scans)
     results = out.pop("results")
     if args.json:
         print(json.dumps(out))
