@@ -111,10 +111,12 @@ def test_cell_process_bends_scans_and_follows_programs(cell_dir):
 def test_cell_process_stops_cleanly_on_sigterm_while_waiting(cell_dir):
     proc = subprocess.Popen([sys.executable, "-m", "hairpin_watch", "cell", str(cell_dir)],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    time.sleep(1.5)
+    first = proc.stdout.readline()  # the cell says it waits once its signal handlers are set
+    assert "waiting for" in first, first
+    time.sleep(0.5)
     proc.send_signal(signal.SIGTERM)
     out, _ = proc.communicate(timeout=20)
-    assert proc.returncode == 0, out
+    assert proc.returncode == 0, first + out
     assert "made 0 run(s) (stopped)" in out
 
 
