@@ -132,6 +132,10 @@ def main() -> int:
                 over = lat - np.array(measure_s)
                 print(f"  the rest (event, quiet time, sha256, journal, inverse, fsync'd writes): "
                       f"p50 {np.percentile(over, 50):.3f} s, p95 {np.percentile(over, 95):.3f} s")
+            rrd_bytes = sum(p.stat().st_size for p in (cell / "recordings").glob("*.rrd"))
+            print(f"  recording: {rrd_bytes / 1e6:.1f} MB for {len(rows)} scans "
+                  f"({rrd_bytes / 1e6 / max(1, len(rows)):.2f} MB per scan, mesh decimated to "
+                  f"a 0.6 mm grid)")
             load = os.getloadavg()
             print(f"  machine load average {load[0]:.2f} on {os.cpu_count()} cores "
                   f"(shared machine: the geometry model's time grows with it)")
