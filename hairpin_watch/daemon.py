@@ -325,6 +325,9 @@ class Daemon:
                                  symmetric=self.config.control["symmetric_parts"])
         except MatchError as exc:
             raise Rejected("another-part", str(exc)) from None
+        if not np.all(np.isfinite(match.deviation_deg)):
+            raise Rejected("unreadable", "the geometry model gave no finite angle for bend "
+                           f"{int(np.flatnonzero(~np.isfinite(match.deviation_deg))[0])}")
         limit = self.config.control["max_deviation_deg"]
         worst = int(np.argmax(np.abs(match.deviation_deg)))
         if abs(match.deviation_deg[worst]) > limit:
