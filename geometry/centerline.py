@@ -305,8 +305,9 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
            stages: dict[str, float] | None = None) -> WireCenterline:
     """Refine the guess (k, 3) against the surface samples (m, 3) -> :class:`WireCenterline`.
 
-    stages: if given, wall seconds per refinement pass are added ("pass_<spacing>") and for
-    the final spline/end reconstruction ("spline").
+    schedule: (section spacing mm, samples used) per pass; the first N_BOX_PASSES place
+    boxes only. stages: if given, wall seconds per pass are added ("pass<k>_<spacing>mm") and
+    for the final spline and end reconstruction ("spline_ends").
     """
     import time
 
@@ -317,7 +318,7 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
     alive = np.ones(len(points), bool)     # False: off the wire's surface (fragments, strays)
     poly = guess
     ideal = None            # (hw, hh, r)
-    prev_aw = None          # (samples, a_w) of the last pass, to start theta
+    prev_aw = None          # (samples, a_w) of the last pass's good cuts, to start theta
     box_ext = np.zeros((0, 2))
     srms = float('nan')
     for pass_no, (spacing, n_pts) in enumerate(schedule):
@@ -339,8 +340,6 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
         # box passes: thin slabs, so that a cut through a tight bend stays a section
         uv, sec, used = section_coordinates(pts, samples, t, k, e1, e2, spacing, reach,
                                             BOX_SLAB_MM if pass_no < N_BOX_PASSES else None)
-        if DEBUG:
-            globals().setdefault("_PASSES", []).append(dict(samples=samples, spacing=spacing, uv=uv, sec=sec, k=k, t=t))
         n_sec = len(samples)
         if pass_no < N_BOX_PASSES:
             # boxes only: the graph guess's cuts are too oblique for a section model
@@ -449,10 +448,6 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
             # (a cubic over more than ~2 mm departs from a tight bend: lenient at coarse spacing)
             lim = max(6.0 * float(np.median(dev)), 0.04 if win * spacing <= 2.0 else 0.3)
             valid[iv[dev > lim]] = False
-        if DEBUG and "DBG_RANGE" in globals():
-            a_s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(samples, axis=0), axis=1))]
-            w_ = (a_s > DBG_RANGE[0]) & (a_s < DBG_RANGE[1])
-            print("  range", spacing, "valid", valid[w_].astype(int), "inside", inside[w_].astype(int), "nin", nin[w_], "rms", rms[w_].round(3), "deep", deep_frac[w_].round(2), "shift", np.linalg.norm(center[w_], axis=1).round(3))
         aw3 = np.cos(theta)[:, None] * e1 + np.sin(theta)[:, None] * e2
         # later passes start each cut's orientation from the nearest good cut of this one
         prev_aw = (samples[valid], aw3[valid])
