@@ -3,8 +3,11 @@
 ``analyze_file(path)``, ``analyze_mesh(mesh)`` and ``analyze_points(points)`` return an
 :class:`Analysis`; ``Analysis.to_dict()`` is exactly the ``hairpin-watch analyze --json`` shape:
 ``{"file", "seconds", "wire": {...}, "centerline_mm": [[x, y, z], ...], "elements": [...]}`` plus
-``curvature_per_mm`` (one per centerline point), ``stage_seconds``, ``n_points``,
-``section_rms_mm`` and, per bend, ``bend_angle_integral_deg`` and ``arc_length_mm``.
+``curvature_per_mm`` (one per centerline point, and its signed components along the section's
+height and width axes ``curvature_h_per_mm``, ``curvature_w_per_mm``), ``stage_seconds``,
+``n_points``, ``section_rms_mm`` and, per bend, ``bend_angle_integral_deg`` (the curvature
+integral, a consistency check), ``arc_length_mm`` and ``radius_se_mm`` (standard error of the
+fillet fit: a shallow bend's radius is poorly determined by any scan).
 
 Direction: a scan does not say which end is first. The traversal starts at the end of the
 longer end leg (ties within 0.5 mm: at the end point with the smaller x, then y, then z);
@@ -51,9 +54,18 @@ class Analysis:
                 "centerline_mm": np.round(self.centerline_mm, 4).tolist(),
                 "elements": [_clean(e) for e in self.elements],
                 "curvature_per_mm": np.round(self.curvature_per_mm, 5).tolist(),
+                **self._curvature_components(),
                 "stage_seconds": {k: round(v, 4) for k, v in self.stage_seconds.items()},
                 "n_points": 0 if self.points is None else int(len(self.points)),
                 "section_rms_mm": round(float(self.section_rms_mm), 5)}
+
+    def _curvature_components(self) -> dict[str, list[float]]:
+        """Signed curvature (1/mm) along the section's height and width axes, per point."""
+        cl = self.centerline
+        if cl is None:
+            return {}
+        return {"curvature_h_per_mm": np.round(np.sum(cl.curvature * cl.a_h, 1), 5).tolist(),
+                "curvature_w_per_mm": np.round(np.sum(cl.curvature * cl.a_w, 1), 5).tolist()}
 
     @property
     def bends(self) -> list[dict[str, Any]]:
@@ -105,12 +117,32 @@ def analyze_points(points: np.ndarray, *, name: str = "points", reverse: bool = 
     if flip != reverse:
         cl = cl.reversed()
         elems, _ = _elements_of(cl)
+    _mirror_free(cl, elems)
     stages["elements"] = time.perf_counter() - tic
     wire = {"width_mm": cl.width_mm, "height_mm": cl.height_mm, "edge_radius_mm": cl.edge_radius_mm}
     return Analysis(file=name, seconds=time.perf_counter() - t0, wire=wire,
                     centerline_mm=cl.points_mm, curvature_per_mm=np.linalg.norm(cl.curvature, axis=1),
                     elements=elems, stage_seconds=stages, points=pts,
                     section_rms_mm=cl.section_rms_mm, centerline=cl)
+
+
+def _mirror_free(cl: WireCenterline, elems: list[dict[str, Any]]) -> None:
+    """Fix the sign of the section axes (a rectangle's a_w is only known up to sign): the first
+    bend curves toward +a_h (axis h) or +a_w (axis w), as CONTRACTS.md defines. In place."""
+    first = next((e for e in elems if e["kind"] == "B"), None)
+    if first is None:
+        return
+    axis_vec = cl.a_h if first["axis"] == "h" else cl.a_w
+    comp = np.sum(cl.curvature * axis_vec, axis=1)
+    # the sign where that bend's curvature peaks (the first bend region along the traversal)
+    kap = np.linalg.norm(cl.curvature, axis=1)
+    peak = np.flatnonzero(kap > 0.5 * kap.max())
+    i = peak[0] if len(peak) else int(np.argmax(kap))
+    j = i + int(np.argmax(kap[i:i + max(int(3.0 / max(np.median(np.diff(cl.arc_mm)), 1e-3)), 1)]))
+    if comp[j] < 0:
+        cl.a_w = -cl.a_w
+        cl.a_h = -cl.a_h
+        cl.theta_rad = cl.theta_rad + np.pi
 
 
 def _plausible(cl: WireCenterline, name: str) -> None:

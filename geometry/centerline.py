@@ -384,8 +384,9 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
             start = fit_ideal_section(q[good[sec]], *start)[:3]
             if start[1] > start[0]:
                 start = (start[1], start[0], start[2])
-            # once more with the fitted section: a near-square wire needs the exact aspect
-            center, theta = _dual_start(uv, sec, n_sec, start, center, theta)
+            if start[1] > 0.7 * start[0]:
+                # once more with the fitted section: a near-square wire needs the exact aspect
+                center, theta = _dual_start(uv, sec, n_sec, start, center, theta)
             sel = good[sec]
         else:
             # start theta from the last pass's width axes, projected into the new planes
@@ -404,7 +405,7 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
         q = np.stack([cs * dd[:, 0] + sn * dd[:, 1], -sn * dd[:, 0] + cs * dd[:, 1]], 1)
         final = pass_no > N_BOX_PASSES
         hw, hh, r, srms = fit_ideal_section(q[sel], *start, iterations=8 if final else 12,
-                                            max_points=30_000 if final else 40_000)
+                                            max_points=20_000 if final else 30_000)
         if hh > hw:                    # width is the larger side
             hw, hh = hh, hw
             theta = theta + 0.5 * np.pi

@@ -112,7 +112,7 @@ def fillet_radius(pts2: np.ndarray, theta: float) -> tuple[float, float]:
         return float(np.sum(np.minimum(d, 0.2) ** 2))
 
     # coarse grid then a bounded refinement (the cost is smooth near its minimum)
-    grid = np.geomspace(0.3, 200.0, 60)
+    grid = np.geomspace(0.3, 200.0, 36)
     vals = [cost(g) for g in grid]
     k = int(np.argmin(vals))
     lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]

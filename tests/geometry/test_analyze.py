@@ -82,6 +82,10 @@ def test_to_dict_shape(tmp_path):
     cl = np.asarray(d["centerline_mm"])
     assert cl.ndim == 2 and cl.shape[1] == 3 and len(cl) > 100
     assert len(d["curvature_per_mm"]) == len(cl)
+    # mirror-free section axes: the first bend curves toward +a_h (h) or +a_w (w)
+    first = next(e for e in d["elements"] if e["kind"] == "B")
+    comp = np.asarray(d[f"curvature_{first['axis']}_per_mm"])
+    assert comp.max() > 0.1 and comp.max() > -comp.min()
     kinds = [e["kind"] for e in d["elements"]]
     assert kinds[0] == "S" and kinds[-1] == "S" and "T" in kinds
     for e in d["elements"]:
