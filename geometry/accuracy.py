@@ -58,6 +58,10 @@ CASES: dict[str, tuple[list[dict[str, Any]], dict[str, float]]] = {
                        {"width_mm": 5.0, "height_mm": 2.0, "edge_radius_mm": 0.6, "coating_mm": 0.1}),
     "wire_3.20x2.80": (_planar((60.0, 60.0, 60.0)),
                        {"width_mm": 3.2, "height_mm": 2.8, "edge_radius_mm": 0.7, "coating_mm": 0.1}),
+    # beyond the list: a U (one 180 deg bend, antiparallel legs 5.6 mm apart)
+    "u_180": ([{"kind": "S", "length_mm": 50.0},
+               {"kind": "B", "angle_deg": 180.0, "radius_mm": 3.0, "axis": "h", "rotation_deg": 0.0},
+               {"kind": "S", "length_mm": 50.0}], PAPER_WIRE),
 }
 
 

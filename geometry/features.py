@@ -72,59 +72,59 @@ def straight_lines(cl: WireCenterline, regs: list[Region]) -> list[Line]:
     return lines
 
 
-def _closest_points(l1: Line, l2: Line) -> tuple[np.ndarray, np.ndarray]:
-    d1, d2 = l1.direction, l2.direction
-    w0 = l1.center - l2.center
-    a, b, c = 1.0, float(d1 @ d2), 1.0
-    d, e = float(d1 @ w0), float(d2 @ w0)
-    den = a * c - b * b
-    if den < 1e-12:
-        return l1.center, l2.center
-    t1 = (b * e - c * d) / den
-    t2 = (a * e - b * d) / den
-    return l1.center + t1 * d1, l2.center + t2 * d2
+def fillet_fit(pts2: np.ndarray, p2: np.ndarray, u2: np.ndarray) -> tuple[float, float, float]:
+    """Fillet (line - circular arc - line) between line 1 = the x axis (travel +x) and line 2
+    (through p2 (2,), direction u2 (2,) unit), turning left (toward +y).
 
-
-def fillet_radius(pts2: np.ndarray, theta: float) -> tuple[float, float]:
-    """Centerline radius of a fillet between the x axis (in) and the line through 0 at angle theta.
-
-    pts2: (m, 2) mm, the bend's points in the plane with the lines' intersection at the origin,
-    the incoming line along -x -> 0, the outgoing along (cos theta, sin theta), theta in (0, pi).
-    Returns (rho_mm, standard error mm). A shallow bend's radius is ill-determined: the arc's
-    offset from the lines' corner is rho (1 / cos(theta / 2) - 1), 0.4 % of rho at 10 deg.
+    The fillet is parameterized by its tangent point s1 on line 1: the center is (s1, rho) and
+    tangency to line 2 fixes rho = (n2x s1 - n2 . p2) / (1 - n2y), n2 = the left normal of u2.
+    This holds for any turn up to 180 deg and beyond (antiparallel legs: rho = half their
+    distance, s1 from the arc). pts2: (m, 2) mm, the bend's points. Returns (s1, rho, rho's
+    standard error), mm. A shallow bend's radius is ill-determined: the arc departs from the
+    lines' corner by rho (1 / cos(theta / 2) - 1), 0.4 % of rho at 10 deg.
     """
-    u1 = np.array([1.0, 0.0])
-    u2 = np.array([math.cos(theta), math.sin(theta)])
-    m = (u2 - u1) / np.linalg.norm(u2 - u1)
-    half = 0.5 * theta
     n2 = np.array([-u2[1], u2[0]])
+    den = 1.0 - n2[1]
+    if den < 1e-12:
+        raise ScanError("a bend's straights are parallel and turn the same way")
 
-    def cost(rho: float) -> float:
-        tl = rho * math.tan(half)
-        c = m * rho / math.cos(half)
+    def rho_of(s1: float) -> float:
+        return (n2[0] * s1 - float(n2 @ p2)) / den
+
+    def cost(s1: float) -> float:
+        rho = rho_of(s1)
+        if not (rho > 0.05):
+            return 1e9
+        c = np.array([s1, rho])
+        t2 = c - rho * n2
         p = pts2
-        before = p[:, 0] <= -tl
-        after = (p @ u2) >= tl
+        before = p[:, 0] <= s1
+        after = (p - t2) @ u2 >= 0.0
         d_arc = np.abs(np.linalg.norm(p - c, axis=1) - rho)
         d1 = np.abs(p[:, 1])
-        d2 = np.abs(p @ n2)
+        d2 = np.abs((p - p2) @ n2)
         d = np.where(before, d1, np.where(after, d2, d_arc))
         return float(np.sum(np.minimum(d, 0.2) ** 2))
 
-    # coarse grid then a bounded refinement (the cost is smooth near its minimum)
-    grid = np.geomspace(0.3, 200.0, 36)
-    vals = [cost(g) for g in grid]
-    k = int(np.argmin(vals))
+    # s1 where rho is positive and below 300 mm, searched on a grid, then refined
+    lo_x, hi_x = float(pts2[:, 0].min()) - 20.0, float(pts2[:, 0].max()) + 20.0
+    grid = np.linspace(lo_x, hi_x, 60)
+    for _ in range(2):                       # coarse, then finer around the best
+        vals = np.array([cost(g) if 0.05 < rho_of(g) < 300.0 else 1e9 for g in grid])
+        k = int(np.argmin(vals))
+        lo, hi = grid[max(k - 2, 0)], grid[min(k + 2, len(grid) - 1)]
+        grid = np.linspace(lo, hi, 20)
+    k = int(np.argmin([cost(g) for g in grid]))
     lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
-    res = minimize_scalar(cost, bounds=(lo, hi), method="bounded", options={"xatol": 1e-5})
-    rho = float(res.x)
+    res = minimize_scalar(cost, bounds=(lo, hi), method="bounded", options={"xatol": 1e-6})
+    s1 = float(res.x)
     # standard error from the cost's curvature at the minimum (residual variance per point)
-    h = max(1e-3 * rho, 1e-3)
-    c0, cp, cm = cost(rho), cost(rho + h), cost(max(rho - h, 1e-3))
+    h = 1e-3
+    c0, cp, cm = cost(s1), cost(s1 + h), cost(s1 - h)
     curv = (cp - 2.0 * c0 + cm) / (h * h)
     var = c0 / max(len(pts2) - 1, 1)
-    se = math.sqrt(2.0 * var / curv) if curv > 0 else float("inf")
-    return rho, se
+    se_s1 = math.sqrt(2.0 * var / curv) if curv > 0 else float("inf")
+    return s1, rho_of(s1), abs(n2[0] / den) * se_s1
 
 
 def _nearest_arc(cl: WireCenterline, p: np.ndarray) -> float:
@@ -140,19 +140,38 @@ def _bend(cl: WireCenterline, r: Region, l1: Line, l2: Line, sel: np.ndarray) ->
     """
     pts = cl.points_mm
     d1, d2 = l1.direction, l2.direction
-    theta = math.acos(float(np.clip(d1 @ d2, -1.0, 1.0)))
-    p1, p2 = _closest_points(l1, l2)
-    v = 0.5 * (p1 + p2)
+    sel = sel[cl.valid[sel]]
+    if len(sel) < 4:
+        sel = np.arange(r.i0, r.i1 + 1)
+    bp = pts[sel]
+    # the bend plane: spanned by the two legs, or (legs nearly parallel: a U) by the arc
     b = np.cross(d1, d2)
+    if np.linalg.norm(b) < 0.1:
+        _, _, vt = np.linalg.svd(bp - bp.mean(axis=0), full_matrices=False)
+        b = vt[2]
+    b = b - np.dot(b, d1) * d1
     b /= np.linalg.norm(b)
     ey = np.cross(b, d1)
-    sel = sel[cl.valid[sel]]
-    rel = pts[sel] - v
-    rho, rho_se = fillet_radius(np.stack([rel @ d1, rel @ ey], axis=1), theta)
-    tl = rho * math.tan(0.5 * theta)
+    origin = l1.center + np.dot(bp.mean(axis=0) - l1.center, d1) * d1
+    if np.dot(bp.mean(axis=0) - origin, ey) < 0:        # the bend turns toward +ey
+        b, ey = -b, -ey
+    rel = bp - origin
+    pts2 = np.stack([rel @ d1, rel @ ey], axis=1)
+    u2 = np.array([d2 @ d1, d2 @ ey])
+    u2 /= np.linalg.norm(u2)
+    c2 = l2.center - origin
+    p2 = np.array([c2 @ d1, c2 @ ey])
+    theta = math.atan2(float(u2[1]), float(u2[0]))
+    if theta < 0:                                     # a U bend measured a hair past 180 deg
+        theta += 2.0 * math.pi
+    s1, rho, rho_se = fillet_fit(pts2, p2, u2)
+    n2 = np.array([-u2[1], u2[0]])
+    center = origin + s1 * d1 + rho * ey
+    t_in = origin + s1 * d1
+    c2d = np.array([s1, rho]) - rho * n2
+    t_out = origin + c2d[0] * d1 + c2d[1] * ey
     n_in = ey                                  # curvature direction at the entry
-    center = v - tl * d1 + rho * n_in
-    n_out = np.cross(b, d2)                    # ... and at the exit
+    n_out = (center - t_out) / np.linalg.norm(center - t_out)    # ... and at the exit
     # axis from the section orientation in the bend (samples on the fitted arc)
     ib = np.arange(r.i0, r.i1 + 1)
     on_arc = np.abs(np.linalg.norm(pts[ib] - center, axis=1) - rho) < 0.2
@@ -170,10 +189,10 @@ def _bend(cl: WireCenterline, r: Region, l1: Line, l2: Line, sel: np.ndarray) ->
     tt = cl.tangents[seg]
     phi = np.unwrap(np.arctan2(tt @ ey, tt @ d1))
     integral = float(np.degrees(phi[-1] - phi[0]))
-    return dict(theta=theta, rho=rho, tl=tl, v=v, d1=d1, d2=d2, n_in=n_in, n_out=n_out,
+    return dict(theta=theta, rho=rho, rho_se=rho_se, d1=d1, d2=d2, n_in=n_in, n_out=n_out,
                 axis=axis, extent=cl.width_mm if axis == "w" else cl.height_mm,
-                integral=integral, axis_alignment=max(along_w, along_h), rho_se=rho_se,
-                t_in=v - tl * d1, t_out=v + tl * d2)
+                integral=integral, axis_alignment=max(along_w, along_h),
+                t_in=t_in, t_out=t_out, center=center)
 
 
 def _refit_lines(cl: WireCenterline, lines: list[Line], bend_info: list[dict[str, Any]]
@@ -236,14 +255,14 @@ def elements(cl: WireCenterline, regs: list[Region]) -> tuple[list[dict[str, Any
             arc0 = float(s[0])
         else:
             bi = bend_info[j - 1]
-            start = float((bi["v"] - line.center) @ d) + bi["tl"]
+            start = float((bi["t_out"] - line.center) @ d)
             arc0 = _nearest_arc(cl, bi["t_out"])
         if j == nS - 1:
             end = float((pts[-1] - line.center) @ d)
             arc1 = float(s[-1])
         else:
             bi = bend_info[j]
-            end = float((bi["v"] - line.center) @ d) - bi["tl"]
+            end = float((bi["t_in"] - line.center) @ d)
             arc1 = _nearest_arc(cl, bi["t_in"])
         # the twist search window reaches half into the neighbouring bends (their level)
         w0 = arc0 - (0.5 * bend_info[j - 1]["rho"] * bend_info[j - 1]["theta"] if j > 0 else 0.0)
@@ -252,12 +271,12 @@ def elements(cl: WireCenterline, regs: list[Region]) -> tuple[list[dict[str, Any
         if j < len(bend_info):
             bi = bend_info[j]
             out.append({"kind": "B", "angle_deg": math.degrees(bi["theta"]),
-                        "radius_mm": bi["rho"] - 0.5 * bi["extent"],
-                        "centerline_radius_mm": bi["rho"], "axis": bi["axis"],
-                        "rotation_deg": bi["rotation"],
+                        "radius_mm": float(bi["rho"] - 0.5 * bi["extent"]),
+                        "centerline_radius_mm": float(bi["rho"]), "axis": bi["axis"],
+                        "rotation_deg": float(bi["rotation"]),
                         "bend_angle_integral_deg": bi["integral"],
-                        "arc_length_mm": bi["rho"] * bi["theta"],
-                        "radius_se_mm": bi["rho_se"]})
+                        "arc_length_mm": float(bi["rho"] * bi["theta"]),
+                        "radius_se_mm": float(bi["rho_se"])})
     extras = {"lines": lines, "bends": bend_info}
     return out, extras
 
