@@ -19,7 +19,7 @@ KAPPA_REL = 0.12           # of the global curvature maximum
 MERGE_MM = 0.6
 MIN_BEND_DEG = 1.5
 MIN_TWIST_DEG = 3.0
-TWIST_RATE_MIN = 0.5       # deg/mm
+TWIST_RATE_MIN = 0.2       # deg/mm
 END_GUARD_MM = 3.0
 
 
