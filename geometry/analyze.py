@@ -31,6 +31,7 @@ from geometry.segment import regions
 
 MIN_SLENDERNESS = 8.0       # centerline length / section width of a wire
 MAX_SECTION_RMS_MM = 0.08
+MIN_COVERAGE = 0.95          # of the surface samples within the wire's tube
 
 
 @dataclass
@@ -110,7 +111,7 @@ def analyze_points(points: np.ndarray, *, name: str = "points", reverse: bool = 
     cl = centerline_from_points(pts, name=name, stages=sub)
     stages["centerline"] = time.perf_counter() - tic
     stages.update({f"centerline.{k}": v for k, v in sub.items()})
-    _plausible(cl, name)
+    _plausible(cl, name, pts)
     tic = time.perf_counter()
     elems, _ = _elements_of(cl)
     flip = _orient(cl, elems)
@@ -145,7 +146,7 @@ def _mirror_free(cl: WireCenterline, elems: list[dict[str, Any]]) -> None:
         cl.theta_rad = cl.theta_rad + np.pi
 
 
-def _plausible(cl: WireCenterline, name: str) -> None:
+def _plausible(cl: WireCenterline, name: str, points: np.ndarray) -> None:
     if cl.length_mm < MIN_SLENDERNESS * cl.width_mm:
         raise ScanError(f"{name}: the part is {cl.length_mm:.1f} mm long for a "
                         f"{cl.width_mm:.2f} mm section; this is no wire")
@@ -154,6 +155,18 @@ def _plausible(cl: WireCenterline, name: str) -> None:
                         f"(rms {cl.section_rms_mm:.3f} mm); this is no rectangular wire")
     if cl.valid.mean() < 0.6:
         raise ScanError(f"{name}: only {100 * cl.valid.mean():.0f} % of the sections are usable")
+    hw, hh, r = 0.5 * cl.width_mm, 0.5 * cl.height_mm, cl.edge_radius_mm
+    if hh > 0.95 * hw and r > 0.85 * hh:
+        raise ScanError(f"{name}: the cross-section is round ({cl.width_mm:.2f} mm); "
+                        "a hairpin's wire is rectangular")
+    # nearly all of the surface must lie on the one wire along the centerline
+    from scipy.spatial import cKDTree
+
+    dist, _ = cKDTree(cl.points_mm).query(points, k=1, distance_upper_bound=np.hypot(hw, hh) + 1.0)
+    along = float(np.mean(np.isfinite(dist)))
+    if along < MIN_COVERAGE:
+        raise ScanError(f"{name}: only {100 * along:.0f} % of the surface lies along one wire; "
+                        "this is no hairpin (a plate, a block, several parts?)")
 
 
 def analyze_mesh(mesh: Any, *, name: str = "mesh", reverse: bool = False) -> Analysis:

@@ -67,6 +67,7 @@ class WireCenterline:
     section_rms_mm: float
     box_extents_mm: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     spline: object = None
+    off_fraction: float = 0.0      # surface samples dropped as off the wire's contour
 
     @property
     def length_mm(self) -> float:
@@ -83,7 +84,7 @@ class WireCenterline:
             curvature=self.curvature[::-1].copy(), valid=self.valid[::-1].copy(),
             rms_mm=self.rms_mm[::-1].copy(), width_mm=self.width_mm, height_mm=self.height_mm,
             edge_radius_mm=self.edge_radius_mm, section_rms_mm=self.section_rms_mm,
-            box_extents_mm=self.box_extents_mm, spline=None)
+            box_extents_mm=self.box_extents_mm, spline=None, off_fraction=self.off_fraction)
 
 
 # --------------------------------------------------------------------------------- step 2
@@ -506,7 +507,8 @@ def refine(points: np.ndarray, guess: np.ndarray, name: str = "scan",
     return WireCenterline(points_mm=out_pts, arc_mm=arc, tangents=t, a_w=aw, a_h=np.cross(t, aw),
                           e1=e1, e2=e2, theta_rad=th, curvature=k, valid=out_valid,
                           rms_mm=out_rms, width_mm=2 * hw, height_mm=2 * hh, edge_radius_mm=r,
-                          section_rms_mm=float(srms), box_extents_mm=box_ext)
+                          section_rms_mm=float(srms), box_extents_mm=box_ext,
+                          off_fraction=float(1.0 - alive.mean()))
 
 
 def _arc_of(samples: np.ndarray, p: np.ndarray) -> float:

@@ -28,7 +28,10 @@ def _make(kind: str, tmp_path):
         data = _wire_mesh().export(file_type="stl")
         p.write_bytes(data[: len(data) // 2])
     elif kind == "cube":
-        trimesh.creation.box(extents=(20, 20, 20)).subdivide().subdivide().subdivide().export(p)
+        cube = trimesh.creation.box(extents=(20, 20, 20))
+        for _ in range(6):                 # dense enough to be judged by its shape
+            cube = cube.subdivide()
+        cube.export(p)
     elif kind == "metres":
         m = _wire_mesh()
         m.apply_scale(0.001)
@@ -38,6 +41,11 @@ def _make(kind: str, tmp_path):
         b = a.copy()
         b.apply_translation((0.0, 0.0, 40.0))
         trimesh.util.concatenate([a, b]).export(p)
+    elif kind == "plate":
+        trimesh.creation.box(extents=(100, 30, 2.5)).subdivide_to_size(0.4).export(p)
+    elif kind == "round_wire":
+        cyl = trimesh.creation.cylinder(radius=1.5, height=100, sections=64)
+        cyl.subdivide_to_size(0.3).export(p)
     elif kind == "wrong_suffix":
         p = tmp_path / "part.txt"
         p.write_text("hello")
@@ -47,8 +55,8 @@ def _make(kind: str, tmp_path):
     return p
 
 
-KINDS = ["empty", "corrupt", "truncated", "cube", "metres", "two_wires", "wrong_suffix",
-         "obj_garbage"]
+KINDS = ["empty", "corrupt", "truncated", "cube", "metres", "two_wires", "plate", "round_wire",
+         "wrong_suffix", "obj_garbage"]
 
 
 @pytest.mark.parametrize("kind", KINDS)
