@@ -111,7 +111,9 @@ def analyze_points(points: np.ndarray, *, name: str = "points", reverse: bool = 
     cl = centerline_from_points(pts, name=name, stages=sub)
     stages["centerline"] = time.perf_counter() - tic
     stages.update({f"centerline.{k}": v for k, v in sub.items()})
+    tic = time.perf_counter()
     _plausible(cl, name, pts)
+    stages["checks"] = time.perf_counter() - tic
     tic = time.perf_counter()
     elems, _ = _elements_of(cl)
     flip = _orient(cl, elems)
@@ -162,7 +164,8 @@ def _plausible(cl: WireCenterline, name: str, points: np.ndarray) -> None:
     # nearly all of the surface must lie on the one wire along the centerline
     from scipy.spatial import cKDTree
 
-    dist, _ = cKDTree(cl.points_mm).query(points, k=1, distance_upper_bound=np.hypot(hw, hh) + 1.0)
+    dist, _ = cKDTree(cl.points_mm).query(points[::4], k=1,
+                                          distance_upper_bound=np.hypot(hw, hh) + 1.0)
     along = float(np.mean(np.isfinite(dist)))
     if along < MIN_COVERAGE:
         raise ScanError(f"{name}: only {100 * along:.0f} % of the surface lies along one wire; "
