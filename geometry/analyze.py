@@ -96,7 +96,24 @@ def _elements_of(cl: WireCenterline) -> tuple[list[dict[str, Any]], dict[str, An
 
 def analyze_points(points: np.ndarray, *, name: str = "points", reverse: bool = False,
                    _stages: dict[str, float] | None = None, _t0: float | None = None) -> Analysis:
-    """Analyze surface samples (m, 3) mm of one hairpin (mesh vertices or a point cloud)."""
+    """Analyze surface samples (m, 3) mm of one hairpin (mesh vertices or a point cloud).
+
+    Raises ScanError (one line) for anything that is no hairpin; a numerical failure deep in
+    the pipeline on such an input is reported the same way, naming the exception.
+    """
+    try:
+        return _analyze_points(points, name=name, reverse=reverse, _stages=_stages, _t0=_t0)
+    except ScanError:
+        raise
+    except (ValueError, IndexError, ZeroDivisionError, FloatingPointError,
+            np.linalg.LinAlgError) as exc:
+        msg = str(exc).splitlines()[0] if str(exc) else ""
+        raise ScanError(f"{name}: the scan could not be analyzed as one hairpin "
+                        f"({type(exc).__name__}: {msg[:120]})") from exc
+
+
+def _analyze_points(points: np.ndarray, *, name: str, reverse: bool,
+                    _stages: dict[str, float] | None, _t0: float | None) -> Analysis:
     t0 = time.perf_counter() if _t0 is None else _t0
     stages = dict(_stages or {})
     tic = time.perf_counter()

@@ -182,6 +182,8 @@ def check_points(points: np.ndarray, name: str = "scan") -> np.ndarray:
         raise ScanError(f"{name}: only {len(pts)} surface points; a hairpin scan has many thousands")
     extent = np.ptp(pts, axis=0)
     diag = float(np.linalg.norm(extent))
+    if diag < 1e-6:
+        raise ScanError(f"{name}: all {len(pts)} points coincide; this is no scan")
     if diag < 2.0:
         raise ScanError(f"{name}: the part spans only {diag:.3g} units; coordinates look like metres "
                         "(or inches), expected millimetres")
