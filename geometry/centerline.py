@@ -264,17 +264,6 @@ def _end_position(points: np.ndarray, anchor: np.ndarray, d: np.ndarray, reach_m
     return top
 
 
-def _long_runs(mask: np.ndarray, min_len: int) -> np.ndarray:
-    """(n,) bool: the True runs of mask that are at least min_len long."""
-    edges = np.diff(np.r_[0, mask.astype(int), 0])
-    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
-    out = np.zeros(len(mask), bool)
-    for a, b in zip(starts, ends):
-        if b - a >= min_len:
-            out[a:b] = True
-    return out
-
-
 def _dual_start(uv: np.ndarray, sec: np.ndarray, n_sec: int, start: tuple[float, float, float],
                 center: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Pose fit from theta and theta + 90 deg (a near-square section's principal axes may slip);
@@ -559,14 +548,6 @@ def _rebuild_ends(meas: np.ndarray, ends: list[np.ndarray], spacing: float
     measured = np.r_[np.zeros(len(lead), bool), np.ones(len(meas), bool),
                      np.zeros(len(parts[1]), bool)]
     return pts, measured, lo, hi
-
-
-def derivatives_nonuniform(points: np.ndarray, smooth_mm: float = SMOOTH_MM
-                           ) -> tuple[np.ndarray, np.ndarray]:
-    """Tangents and curvature vectors of a nearly uniformly spaced polyline (m, 3)."""
-    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
-    spacing = float(np.median(seg))
-    return derivatives(points, spacing, smooth_mm)
 
 
 def centerline_from_points(points: np.ndarray, name: str = "scan",

@@ -133,19 +133,6 @@ def box_poses(uv: np.ndarray, sec: np.ndarray, n_sec: int
     return center, theta, extent, cnt
 
 
-def _group_extrema(x: np.ndarray, sec: np.ndarray, n_sec: int) -> tuple[np.ndarray, np.ndarray]:
-    """Per-group max and min of x (m,) by sec (m,) -> (n_sec,), (n_sec,); empty groups 0."""
-    order = np.argsort(sec, kind="stable")
-    xs, ss = x[order], sec[order]
-    starts = np.flatnonzero(np.r_[True, ss[1:] != ss[:-1]])
-    mx = np.zeros(n_sec)
-    mn = np.zeros(n_sec)
-    if len(xs):
-        mx[ss[starts]] = np.maximum.reduceat(xs, starts)
-        mn[ss[starts]] = np.minimum.reduceat(xs, starts)
-    return mx, mn
-
-
 def fit_ideal_section(q: np.ndarray, hw0: float, hh0: float, r0: float, clip_mm: float = 0.06,
                       max_points: int = 40_000, iterations: int = 12
                       ) -> tuple[float, float, float, float]:
