@@ -1,18 +1,24 @@
 """Scalar features of the design elements (paper 4.3.3).
 
-- Straights: regression lines (centroid, direction) through the interior of each straight, away
-  from the bend transitions (FIT_MARGIN_MM) and from the rebuilt leg ends.
-- Bend angle: the spatial angle between the regression lines of its two bounding straights; the
-  curvature integral (signed, in the bend plane) is kept as a consistency check.
-- Bend radius: the bend's samples projected to the regression plane of the two lines; a fillet
-  (line - circular arc - line, tangent to both lines) is fitted for its one free parameter, the
-  centerline radius. Using the transitions too makes short arcs as well determined as long ones.
-  radius_mm (inner, as scanned) = centerline radius - extent / 2.
+Two rounds. First, regression lines through the interior of each straight (FIT_MARGIN_MM
+beyond the curvature segmentation's bend edges, and clear of the rebuilt leg ends) give every
+bend's fillet and so its tangent points; then the lines are fitted again on the whole straight
+between the tangent points (less TANGENT_MARGIN_MM) and the fillets once more.
+
+- Bend angle: the spatial angle between the regression lines of its two bounding straights
+  (in the bend plane, so a U reads 180 deg); the curvature integral (the turning of the smoothed
+  tangent across the bend) is kept as a consistency check.
+- Bend radius: the bend's samples projected to the plane of the two lines (for parallel legs:
+  the arc's regression plane); a fillet (line - circular arc - line, tangent to both lines) is
+  fitted for its one free parameter, parameterized by its tangent point on the first line.
+  Using the transitions too makes short arcs as well determined as long ones.
+  radius_mm (inner, as scanned) = centerline radius - extent / 2; radius_se_mm its standard error.
 - Straight lengths: between the tangent points of the fillets (and the leg ends).
 - Axis: where the curvature direction lies in the section frame (h: along a_h, w: along a_w).
 - rotation_deg: signed angle about the straight between two bends, from the previous bend's
   curvature direction at its exit to this bend's at its entry (0 for the first bend).
-- Torsions: a ramp of the section angle inside a straight (:func:`geometry.segment.torsion_ramp`).
+- Torsions: a ramp of the section angle (relative to the rotation-minimizing frame) inside a
+  straight (:func:`geometry.segment.torsion_ramp`), searched half into the neighbouring bends.
 """
 from __future__ import annotations
 
