@@ -10,19 +10,7 @@ from typing import Any
 import numpy as np
 
 from hairpin_watch.design import Design
-
-
-def bend_specs(design: Design, wire: dict[str, float], material: dict[str, float]) -> np.ndarray:
-    """(n, 6) [width_mm, height_mm, edge_radius_mm, die_radius_mm, E_gpa, K_mpa] per bend, with
-    width and height swapped for axis-w bends (the metamodel always sees an axis-h bend)."""
-    rows = []
-    for b in design.bends:
-        w, h = wire["width_mm"], wire["height_mm"]
-        if b.axis == "w":
-            w, h = h, w
-        rows.append([w, h, wire["edge_radius_mm"], b.radius_mm,
-                     material["youngs_modulus_gpa"], material["swift_k_mpa"]])
-    return np.array(rows, dtype=float)
+from hairpin_watch.planning import bend_specs
 
 
 def load_metamodel(path: Any = None) -> Any:
