@@ -61,7 +61,10 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except user_error_types() as exc:
         as_json = getattr(args, "json", False)
-        message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        if isinstance(exc, OSError) and exc.strerror and exc.filename:
+            message = f"{exc.strerror.lower()}: {exc.filename}"
+        else:
+            message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         if as_json:
             import json
 
