@@ -29,17 +29,7 @@ def _planar(angles: tuple[float, ...], radius_mm: float = 4.0) -> list[dict[str,
 
 def _spatial() -> list[dict[str, Any]]:
     path = _ROOT / "samples" / "designs" / "spatial_4bend.json"
-    if path.exists():
-        return json.loads(path.read_text())["elements"]
-    return [{"kind": "S", "length_mm": 50.0},
-            {"kind": "B", "angle_deg": 60.0, "radius_mm": 4.0, "axis": "h", "rotation_deg": 0.0},
-            {"kind": "S", "length_mm": 20.0},
-            {"kind": "B", "angle_deg": 75.0, "radius_mm": 2.0, "axis": "w", "rotation_deg": 90.0},
-            {"kind": "S", "length_mm": 25.0},
-            {"kind": "B", "angle_deg": 45.0, "radius_mm": 8.0, "axis": "h", "rotation_deg": -90.0},
-            {"kind": "S", "length_mm": 20.0},
-            {"kind": "B", "angle_deg": 30.0, "radius_mm": 3.0, "axis": "w", "rotation_deg": 90.0},
-            {"kind": "S", "length_mm": 40.0}]
+    return json.loads(path.read_text())["elements"]
 
 
 #: name -> (elements, conductor wire)

@@ -14,19 +14,26 @@ from __future__ import annotations
 import numpy as np
 
 
-def rr_distance(q: np.ndarray, hw: float, hh: float, r: float) -> tuple[np.ndarray, np.ndarray]:
-    """Signed distance (outside > 0) of points q (m, 2) in the rectangle's frame, mm.
-
-    Returns (sd (m,), grad (m, 2)): grad is the unit outward normal of the nearest contour point.
-    """
-    s = np.where(q >= 0.0, 1.0, -1.0)
-    a = np.abs(q)
+def _rr_parts(a: np.ndarray, hw: float, hh: float, r: float):
+    """Pieces of the rounded-rectangle distance for |q| = a (m, 2) mm: offsets dx, dy from the
+    corner circles' centres, corner mask, corner distance dn (1 off the corners), x-side mask and
+    the signed distance sd (m,)."""
     dx = a[:, 0] - (hw - r)
     dy = a[:, 1] - (hh - r)
     corner = (dx > 0) & (dy > 0)
     dn = np.sqrt(np.where(corner, dx * dx + dy * dy, 1.0))
     xside = ~corner & (dx >= dy)
     sd = np.where(corner, dn, np.maximum(dx, dy)) - r
+    return dx, dy, corner, dn, xside, sd
+
+
+def rr_distance(q: np.ndarray, hw: float, hh: float, r: float) -> tuple[np.ndarray, np.ndarray]:
+    """Signed distance (outside > 0) of points q (m, 2) in the rectangle's frame, mm.
+
+    Returns (sd (m,), grad (m, 2)): grad is the unit outward normal of the nearest contour point.
+    """
+    s = np.where(q >= 0.0, 1.0, -1.0)
+    dx, dy, corner, dn, xside, sd = _rr_parts(np.abs(q), hw, hh, r)
     gx = np.where(corner, dx / dn, xside.astype(float)) * s[:, 0]
     gy = np.where(corner, dy / dn, (~corner & ~xside).astype(float)) * s[:, 1]
     return sd, np.stack([gx, gy], axis=1)
@@ -146,13 +153,7 @@ def fit_ideal_section(q: np.ndarray, hw0: float, hh0: float, r0: float, clip_mm:
     a = np.abs(q)
     p = np.array([hw0, hh0, min(r0, 0.95 * min(hw0, hh0))], dtype=float)
     for it in range(iterations):
-        hw, hh, r = p
-        dx = a[:, 0] - (hw - r)
-        dy = a[:, 1] - (hh - r)
-        corner = (dx > 0) & (dy > 0)
-        dn = np.sqrt(np.where(corner, dx * dx + dy * dy, 1.0))
-        xside = ~corner & (dx >= dy)
-        res = np.where(corner, dn, np.maximum(dx, dy)) - r
+        dx, dy, corner, dn, xside, res = _rr_parts(a, *p)
         jhw = np.where(corner, -dx / dn, np.where(xside, -1.0, 0.0))
         jhh = np.where(corner, -dy / dn, np.where(xside, 0.0, -1.0))
         jr = np.where(corner, (dx + dy) / dn - 1.0, 0.0)
@@ -165,10 +166,7 @@ def fit_ideal_section(q: np.ndarray, hw0: float, hh0: float, r0: float, clip_mm:
         p = p + np.clip(step, -0.3, 0.3)
         p[2] = float(np.clip(p[2], 0.0, 0.999 * min(p[0], p[1])))
     hw, hh, r = p
-    dx = a[:, 0] - (hw - r)
-    dy = a[:, 1] - (hh - r)
-    corner = (dx > 0) & (dy > 0)
-    res = np.where(corner, np.sqrt(np.where(corner, dx * dx + dy * dy, 0.0)), np.maximum(dx, dy)) - r
+    res = _rr_parts(a, hw, hh, r)[-1]
     inl = np.abs(res) < clip_mm
     rms = float(np.sqrt(np.mean(res[inl] ** 2))) if inl.any() else float("inf")
     return float(hw), float(hh), float(r), rms
