@@ -128,12 +128,20 @@ def test_ten_kills_at_random_moments_leave_every_segment_verified(tmp_path):
     rng = np.random.default_rng(13)
     cell = make_cell(tmp_path, name="killed", parts_per_run=2)
     fed = 0
+
+    def n_segments() -> int:
+        return sum(".backup." not in p.name for p in (cell / "recordings").glob("*.rrd"))
+
     for k in range(10):
+        before = n_segments()
         proc = start_daemon(cell, tmp_path / f"out{k}.txt")
         try:
             for name in names[fed : fed + 1]:  # one more scan arrives at each start
                 os.link(staging / name, cell / "inbox" / name)
             fed += 1
+            # every third kill lands once recording has begun, however slow the start is
+            if k % 3 == 2:
+                wait_for(lambda n=before: n_segments() > n, timeout_s=60)
             time.sleep(float(rng.uniform(0.3, 2.0)))  # at start-up, mid-scan, idle, ...
             proc.send_signal(signal.SIGKILL)
             assert proc.wait(30) == -signal.SIGKILL

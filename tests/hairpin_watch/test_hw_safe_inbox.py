@@ -129,9 +129,13 @@ def test_a_fifo_swapped_in_after_the_check_does_not_block(tmp_path):
     thread = threading.Thread(target=swapper, daemon=True)
     thread.start()
     kinds = set()
-    t0 = time.monotonic()
+    longest_s = 0.0
     try:
-        for _ in range(300):
+        # until a swap was caught mid-open (a loaded machine needs more tries), at least 300
+        for tries in range(5000):
+            if tries >= 300 and RejectKind.NOT_A_FILE in kinds:
+                break
+            t0 = time.monotonic()
             try:
                 with intake.open_scan(
                     real, owners=owners, max_bytes=10**6, intake_dir=tmp_path / ".intake"
@@ -142,10 +146,11 @@ def test_a_fifo_swapped_in_after_the_check_does_not_block(tmp_path):
                 kinds.add(refused.kind)
             except FileNotFoundError:
                 pass
+            longest_s = max(longest_s, time.monotonic() - t0)
     finally:
         stop.set()
         thread.join()
-    assert time.monotonic() - t0 < 10  # never waited for a writer on a FIFO
+    assert longest_s < 5  # never waited for a writer on a FIFO (that would be forever)
     assert kinds <= {"read", RejectKind.NOT_A_FILE} and RejectKind.NOT_A_FILE in kinds
 
 
