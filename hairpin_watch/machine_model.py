@@ -53,9 +53,12 @@ HALF_LIFE_RUNS = 20.0
 SECTION_POINTS = 400  # midpoint rule across the section's height
 MAX_RUNS_KEPT = 400
 
-#: springback(axis (n,), die_radius_mm (n,), bend_deg (n,)) -> (n,) deg, the metamodel's at the
-#: nominal wire (nan where it cannot answer)
-SpringbackFn = Callable[[Sequence[str], np.ndarray, np.ndarray], np.ndarray]
+#: springback(axis (n,), die_radius_mm (n,), bend_deg (n,), wire, material) -> (n,) deg, the
+#: metamodel's on that nominal wire and material (nan where it cannot answer): a part type of
+#: another conductor has its own
+SpringbackFn = Callable[
+    [Sequence[str], np.ndarray, np.ndarray, Mapping[str, float], Mapping[str, float]], np.ndarray
+]
 
 
 # ------------------------------------------------------------------------------ features
@@ -177,8 +180,9 @@ def run_rows(
 ) -> list[dict[str, Any]]:
     """One closed run's rows: per bend with a measured mean (the run's program document and its
     journal closing), the die's axis and radius, the die angle u, the measured angle y, its
-    standard error, the metamodel's springback at u and z = y - (u - springback). ``seq``: the
-    cell's run count of this run. Bends the metamodel cannot answer are left out."""
+    standard error, the metamodel's springback at u (on the program's wire and material) and
+    z = y - (u - springback). ``seq``: the cell's run count of this run. Bends the metamodel
+    cannot answer are left out."""
     ops = program["operations"]
     axis = [op["axis"] for op in ops]
     radius = np.array([op["die_radius_mm"] for op in ops], float)
@@ -187,8 +191,9 @@ def run_rows(
     # a closing journal recover rebuilt has no standard errors: the per-bend floor only
     stderr = closing.get("stderr_deg") or [None] * len(ops)
     se = np.array([0.0 if v is None else v for v in stderr], float)
-    sb = np.asarray(springback(axis, radius, u), float)
-    moment = section_moment_nm(axis, radius, program["wire"], program["material"])
+    wire, material = program["wire"], program["material"]
+    sb = np.asarray(springback(axis, radius, u, wire, material), float)
+    moment = section_moment_nm(axis, radius, wire, material)
     key = f"{program['part']}/{program['run']}/{program['created']}"
     return [
         {
@@ -240,7 +245,7 @@ def predict_bends(
     (n,)) on the nominal wire, at the run after its newest (nan where the metamodel cannot
     answer)."""
     radius, u = np.asarray(die_radius_mm, float), np.asarray(bend_deg, float)
-    sb = np.asarray(springback(axis, radius, u), float)
+    sb = np.asarray(springback(axis, radius, u, wire, material), float)
     moment = section_moment_nm(axis, radius, wire, material)
     z, sd = model.predict(feature_matrix(moment, u, sb, np.full(len(u), model.next_run)))
     return np.where(np.isfinite(sb), z, np.nan), np.where(np.isfinite(sb), sd, np.nan)

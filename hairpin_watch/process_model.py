@@ -89,13 +89,20 @@ def inverse_for(metamodel: Any, design: Design, wire: dict[str, float], material
     return ProcessModel(metamodel, design, wire, material).inverse
 
 
-def nominal_springback(metamodel: Any, wire: Mapping[str, float], material: Mapping[str, float]):
+def nominal_springback(metamodel: Any):
     """A ``SpringbackFn`` of :mod:`hairpin_watch.machine_model`: per bend (axis (n,), die
-    radius (n,) mm, die angle (n,) deg) the metamodel's springback (n,) deg on the nominal wire,
-    nan where a bend is outside its validity (nothing is extrapolated)."""
+    radius (n,) mm, die angle (n,) deg) on a nominal wire and material (mappings, as a program
+    records them) the metamodel's springback (n,) deg, nan where a bend is outside its validity
+    (nothing is extrapolated)."""
     from models.runtime import metamodel_inputs
 
-    def springback(axis: Any, die_radius_mm: np.ndarray, bend_deg: np.ndarray) -> np.ndarray:
+    def springback(
+        axis: Any,
+        die_radius_mm: np.ndarray,
+        bend_deg: np.ndarray,
+        wire: Mapping[str, float],
+        material: Mapping[str, float],
+    ) -> np.ndarray:
         x = np.array(
             [
                 metamodel_inputs({"axis": a, "radius_mm": r}, wire, material, u)

@@ -163,10 +163,11 @@ class ScanProcessor:
 
     @property
     def springback(self) -> machine_model.SpringbackFn:
-        """The metamodel's springback on the cell's nominal wire (the machine model's input)."""
+        """The metamodel's springback on a nominal wire (the machine model's input: each run's
+        rows on its program's wire, this design's bends on the design's wire)."""
         from hairpin_watch.process_model import nominal_springback
 
-        return nominal_springback(self.model.metamodel, self.config.wire, self.config.material)
+        return nominal_springback(self.model.metamodel)
 
     def _machine(
         self, state: control.State, bends: np.ndarray, bend_deg: np.ndarray
@@ -180,7 +181,7 @@ class ScanProcessor:
         axis = [b.axis for b in self.design.bends]
         radius = np.array([b.radius_mm for b in self.design.bends])
         z, sd = machine_model.predict_bends(
-            model, axis, radius, bend_deg, self.config.wire, self.config.material, self.springback
+            model, axis, radius, bend_deg, self.wire, self.config.material, self.springback
         )
         use = bends & np.isfinite(z)
         state.level_deg = np.where(use, z, state.level_deg)

@@ -158,7 +158,7 @@ def _program(run: int, created: str, bend_deg: list[float]) -> dict:
 
 
 def test_refresh_from_a_journal_writes_the_file_once_per_new_run(tmp_path):
-    def springback(axis, radius, u):
+    def springback(axis, radius, u, wire, material):
         return 0.02 * np.asarray(u) * (1 + np.asarray(radius) / 8)
 
     with Journal(tmp_path / "journal.sqlite") as journal:
@@ -173,7 +173,9 @@ def test_refresh_from_a_journal_writes_the_file_once_per_new_run(tmp_path):
         assert data["schema"] == mm.SCHEMA and data["model"]["fitted_from_runs"] == 1
         assert [r["bend"] for r in data["rows"]] == [0, 1]  # bend 2 measured nothing
         row = data["rows"][0]
-        assert row["offset_deg"] == pytest.approx(59.0 - (61.0 - springback("h", 4.0, 61.0)))
+        assert row["offset_deg"] == pytest.approx(
+            59.0 - (61.0 - springback("h", 4.0, 61.0, WIRE, MATERIAL))
+        )
         stamp = path.stat().st_mtime_ns
         mm.refresh(tmp_path, journal.runs(), springback)
         assert path.stat().st_mtime_ns == stamp  # nothing new: not written again
@@ -197,8 +199,7 @@ def test_a_cell_with_a_machine_model_plans_run_0_and_a_die_change_with_it(tmp_pa
     from hairpin_watch.process_model import load_metamodel, nominal_springback
 
     cell = make_cell(tmp_path, PAPER)
-    spring = nominal_springback(load_metamodel(), {**WIRE, "coating_mm": 0.1},
-                                {**MATERIAL, "youngs_modulus_gpa": 88.0})  # fmt: skip
+    spring = nominal_springback(load_metamodel())
     with Journal(tmp_path / "history.sqlite") as journal:  # another design's runs, R 4 and R 6
         for run, (radius, y) in enumerate([(4.0, 59.0), (6.0, 49.2)]):
             u = 61.0 if radius == 4.0 else 51.0
@@ -239,3 +240,49 @@ def test_a_cell_with_a_machine_model_plans_run_0_and_a_die_change_with_it(tmp_pa
     texts = read_texts(sorted((cell / "recordings").glob("*.rrd")))
     assert any(t.startswith("die change on bend(s) 1: run 0 closed, run 1 from the machine model")
                for t in texts)  # fmt: skip
+
+
+def test_a_part_type_of_another_conductor_is_learned_and_planned_on_its_own_wire(tmp_path):
+    """A cell of two designs, the second of another conductor (3 x 1.5 mm): its runs' rows carry
+    the metamodel's springback and the moment on its own wire, not the cell's [wire], and its
+    run 0 is planned by the machine model on that wire. The springback is checked against the
+    metamodel fed by hand (models.runtime), not through the code under test."""
+    from hwkit import design_dict
+
+    from hairpin_watch.cellfolder import add_design, create_cell
+    from hairpin_watch.config import load_config
+    from hairpin_watch.parts import Parts
+    from hairpin_watch.process_model import load_metamodel
+
+    thin = {"width_mm": 3.0, "height_mm": 1.5, "edge_radius_mm": 0.5, "coating_mm": 0.1}
+    other = {**design_dict(PAPER), "name": "thin-3x60", "wire": thin}
+    (tmp_path / "thin.json").write_text(json.dumps(other))
+    cell = tmp_path / "cell"
+    create_cell(cell, PAPER, name="two", overrides={"recording": {"enabled": False}})
+    add_design(cell, tmp_path / "thin.json")
+    metamodel = load_metamodel()
+    config = load_config(cell)
+    with Journal(cell / "journal.sqlite") as journal:
+        parts = Parts(config, journal, metamodel=metamodel)
+        proc = parts.processors["thin-3x60"]
+        assert proc.wire == thin != config.wire
+        doc = proc.first_program().document
+        assert doc["wire"] == thin
+        u = [op["bend_deg"] for op in doc["operations"]]
+        journal.add_run(0, state={}, program=doc, created_at=doc["created"], design="thin-3x60")
+        journal.close_run(0, {"measured_deg": [59.0] * 3, "stderr_deg": [0.01] * 3},
+                          design="thin-3x60")  # fmt: skip
+        mm.refresh(cell, journal.runs(), proc.springback)
+        model, rows = mm.load(cell)
+        # by hand: width, height, edge radius, die radius, u, E, K of the thin wire
+        x = np.array([[3.0, 1.5, 0.5, 4.0, uk, 88.0, 441.0] for uk in u])
+        assert [r["springback_deg"] for r in rows] == pytest.approx(metamodel.predict(x), abs=1e-5)
+        on_cell_wire = np.array([[4.5, 2.36, 0.7, 4.0, uk, 88.0, 441.0] for uk in u])
+        assert np.all(np.abs(metamodel.predict(on_cell_wire) - metamodel.predict(x)) > 0.05)
+        moment = mm.section_moment_nm(["h"] * 3, np.full(3, 4.0), thin, config.material)
+        assert [r["moment_nm"] for r in rows] == pytest.approx(moment, abs=1e-5)
+        # the next run 0 of that design: the model's prediction on the thin wire's features
+        again = proc.first_program().document["machine_model"]
+        feats = mm.feature_matrix(moment, np.array(u), metamodel.predict(x), np.full(3, 1))
+        z, _ = model.predict(feats)
+        assert again["offset_deg"] == pytest.approx(z, abs=2e-4)
