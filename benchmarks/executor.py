@@ -1,6 +1,6 @@
 """DoE executor (Dask distributed) figures: FMU rows vs a plain loop, 1 vs 2 workers, FE runs.
 
-    nice -n 10 .venv/bin/python benchmarks/executor.py [--rows 20000] [--batch 512,2000,5000]
+    nice -n 10 .venv/bin/python benchmarks/executor.py [--rows 20000] [--batch default,512,2000]
                                                         [--repeat 7] [--fe 6] [--fe-repeat 2]
 
 FMU: the same Latin hypercube rows through Bender.springback_deg in a plain loop (the same
@@ -64,21 +64,26 @@ def fmu_loop(sim, x, batch: int) -> tuple[float, float]:
     return time.perf_counter() - t0, time.process_time() - c0
 
 
+DEFAULT = 0  # --batch "default": the executor's own task size (models.executor.task_rows)
+
+
 def fmu_turns(make, sim, x, y_loop, batch: int, repeat: int, clients: dict):
     """{"loop": (wall, CPU), 1: ..., 2: ...} best of ``repeat``: the loop and the executor on
     each cluster (workers -> client) in turns, so that all see the same load."""
     from models.doe import INPUTS
-    from models.executor import evaluate_rows
+    from models.executor import evaluate_rows, task_rows
 
     times: dict = {"loop": [], **{w: [] for w in clients}}
     with tempfile.TemporaryDirectory() as tmp:
         for k in range(repeat):
-            times["loop"].append(fmu_loop(sim, x, batch))
+            loop_batch = batch or task_rows(len(x), make.row_cost_s)
+            times["loop"].append(fmu_loop(sim, x, loop_batch))
             for workers, client in clients.items():
                 run = dict(make=make, columns=INPUTS, client=client, progress=False)
                 t0, c0 = time.perf_counter(), cpu_s(client)
                 out = Path(tmp) / f"doe{k}-{workers}"
-                y = evaluate_rows(x, out_dir=out, batch_size=batch, **run)
+                size = None if batch == DEFAULT else batch
+                y = evaluate_rows(x, out_dir=out, batch_size=size, **run)
                 times[workers].append((time.perf_counter() - t0, cpu_s(client) - c0))
                 assert (y == y_loop).all(), "the executor changed the FMU's results"
     return {key: best(t) for key, t in times.items()}
@@ -104,6 +109,7 @@ def clusters(make=None, x=None) -> Iterator[tuple[dict, dict]]:
 
 def fmu_figures(rows: int, batches: list[int], repeat: int) -> None:
     from models.doe import FmuFactory, latin_hypercube
+    from models.executor import task_rows
     from plant_fmu.build import build_fmu
 
     x = latin_hypercube(rows, 7)
@@ -114,7 +120,8 @@ def fmu_figures(rows: int, batches: list[int], repeat: int) -> None:
         starts = ", ".join(f"{w} worker(s) {s:.1f} s" for w, s in start_s.items())
         print(f"cluster start (once per DoE session, not in the figures): {starts}")
         for batch in batches:
-            print(f"FMU, {rows} rows in batches of {batch}, best of {repeat} in turns; {load()}")
+            size = f"{batch}" if batch else f"{task_rows(rows, make.row_cost_s)} (the default)"
+            print(f"FMU, {rows} rows in batches of {size}, best of {repeat} in turns; {load()}")
             fig = fmu_turns(make, sim, x, y_loop, batch, repeat, clients)
             loop_wall, loop_cpu = fig["loop"]
             print(
@@ -173,14 +180,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rows", type=int, default=20000)
     ap.add_argument(
         "--batch",
-        default="512,2000,5000",
-        help="rows per task, comma-separated (default 512 as train's DoE, 2000, 5000)",
+        default="default,512,2000",
+        help="rows per task, comma-separated; 'default': the executor's own choice from the "
+        "table's size and the FMU's row cost (what train's DoE uses)",
     )
     ap.add_argument("--repeat", type=int, default=7, help="FMU runs of each kind (best of)")
     ap.add_argument("--fe", type=int, default=6, help="FE samples for the speed-up (0: skip)")
     ap.add_argument("--fe-repeat", type=int, default=2, help="FE runs on each cluster (best of)")
     args = ap.parse_args(argv)
-    fmu_figures(args.rows, [int(b) for b in args.batch.split(",")], args.repeat)
+    batches = [DEFAULT if b == "default" else int(b) for b in args.batch.split(",")]
+    fmu_figures(args.rows, batches, args.repeat)
     if args.fe:
         fe_figures(args.fe, args.fe_repeat)
     return 0

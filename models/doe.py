@@ -70,9 +70,6 @@ FIXED = {
 }
 N_TRAIN, N_TEST = 864, 172
 SEED_TRAIN, SEED_TEST = 864, 172
-#: FMU rows per executor task and stored batch: ~40 ms of work against ~8 ms of Dask's per task
-#: (benchmarks/executor.py); the 864 training rows make two, one per worker
-BATCH_ROWS = 512
 
 Simulator = Callable[[np.ndarray], np.ndarray]
 
@@ -124,7 +121,10 @@ class FmuFactory:
     """Makes the DoE simulator on an executor worker (:class:`models.executor.ArrayTask`): the
     ideal-machine FMU at the DoE's fixed wire values. It carries the .fmu's bytes, so a worker on
     another machine needs neither the file nor a compiler; ``key`` names the FMU (one simulator
-    per worker process)."""
+    per worker process). ``row_cost_s``: what a row costs on this machine (benchmarks/executor.py:
+    80 us in a plain loop), from which the executor sizes its tasks."""
+
+    row_cost_s = 8e-5
 
     def __init__(self, fmu_path: Path):
         self.path = str(fmu_path)
@@ -299,7 +299,6 @@ def generate(
                 make,
                 INPUTS,
                 root / store_name("fmu", name, runs=n, seed=seed, source=source),
-                batch_size=BATCH_ROWS,
                 meta={"fmu_source_hash": source},
                 client=ses,
                 progress=progress,

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import sys
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -54,6 +55,7 @@ __all__ = [
     "run_doe",
     "run_rows",
     "session",
+    "task_rows",
 ]
 
 #: progress lines when stderr is not a terminal: at most one per this many seconds
@@ -70,6 +72,16 @@ QUIET_CLUSTER = {
     # the worker idle for a scheduler round trip between cheap tasks)
     "distributed.scheduler.worker-saturation": 2.0,
 }
+
+
+#: a table's rows per task when the simulator says what a row costs (``make.row_cost_s``): at
+#: least TASK_MIN_S of work, so that Dask's ~10 ms of CPU per task (client, scheduler, worker) is
+#: a few per cent of it; at most TASK_MAX_S, so that a kill loses little and the bar moves; in
+#: between, TASKS_WANTED tasks for the table
+TASK_MIN_S, TASK_MAX_S = 0.4, 2.0
+TASKS_WANTED = 8
+#: rows per task for a simulator of unknown cost
+DEFAULT_TASK_ROWS = 256
 
 
 @dataclass
@@ -116,6 +128,9 @@ def connect(scheduler: str | None = None, workers: int = 2) -> Iterator[Any]:
                 threads_per_worker=1,
                 processes=True,
                 dashboard_address=None,
+                # no dashboard, and its HTTP server (health and metrics routes, which the
+                # scheduler starts even without one) on a free loopback port, not on 8787
+                scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
                 # CRITICAL: a worker's last heartbeat can race the scheduler's close and log an
                 # ERROR traceback; a task's failure reaches the Report, not the log
                 silence_logs=50,
@@ -316,7 +331,7 @@ def run_rows(
     columns: Sequence[str],
     out_dir: str | Path,
     *,
-    batch_size: int = 256,
+    batch_size: int | None = None,
     meta: dict[str, Any] | None = None,
     scheduler: str | None = None,
     workers: int = 2,
@@ -328,12 +343,17 @@ def run_rows(
 ) -> tuple[np.ndarray, Report]:
     """A DoE table through the executor, stored per batch in out_dir (restartable): x (n, k)
     -> (y (n,) in row order, NaN where a row failed; the Report, failures as {"row 17": error}).
-    meta: what else makes this DoE (e.g. the simulator's source hash): a folder of another
-    is refused. The other options as :func:`run_doe`."""
+    batch_size: rows per task and stored batch; None: :func:`task_rows` from the table's size
+    and ``make.row_cost_s`` (seconds per row, if the factory says). meta: what else makes this
+    DoE (e.g. the simulator's source hash): a folder of another is refused. The other options
+    as :func:`run_doe`."""
     t0 = time.perf_counter()
+    x = np.asarray(x, float)
+    if batch_size is None:
+        batch_size = task_rows(len(x), getattr(make, "row_cost_s", None))
     if batch_size < 1 or retries < 0:
         raise DoeError("batch_size must be >= 1 and retries >= 0")
-    store = RowStore(out_dir, np.asarray(x, float), columns, batch_size, meta)
+    store = RowStore(out_dir, x, columns, batch_size, meta)
     todo = store.pending()
     n_todo = sum(len(rows) for _, rows in todo)
     report = Report(total=len(store.x), skipped=len(store.x) - n_todo)
@@ -378,6 +398,17 @@ def run_rows(
     report.failed = {f"row {i}": text for i, text in failed.items()}
     report.wall_s = time.perf_counter() - t0
     return y, report
+
+
+def task_rows(n_rows: int, row_cost_s: float | None) -> int:
+    """Rows per task for a table of n_rows whose rows cost row_cost_s each (None: unknown, then
+    DEFAULT_TASK_ROWS): n_rows / TASKS_WANTED, held between TASK_MIN_S and TASK_MAX_S of work,
+    at most the table. It depends on the table and the row cost only, never on the workers: a
+    DoE restarted on another cluster finds its stored batches."""
+    if row_cost_s is None or not row_cost_s > 0:
+        return max(1, min(n_rows, DEFAULT_TASK_ROWS))
+    lo, hi = math.ceil(TASK_MIN_S / row_cost_s), math.ceil(TASK_MAX_S / row_cost_s)
+    return max(1, min(n_rows, max(lo, min(hi, math.ceil(n_rows / TASKS_WANTED)))))
 
 
 def evaluate_rows(

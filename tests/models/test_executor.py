@@ -259,3 +259,43 @@ def test_rows_on_a_client_that_is_not_the_default_one_complete(task_env):
                 progress=False,
             )
             assert np.array_equal(y, x[:, 0] ** 2 + 1)
+
+
+def test_the_default_task_size_follows_the_row_cost_and_the_table_not_the_workers(tmp_path):
+    from models.executor import TASK_MAX_S, TASK_MIN_S, task_rows
+
+    cost = 8e-5  # an FMU row
+    assert task_rows(864, cost) == 864  # the whole DoE is 70 ms: one task
+    big = task_rows(20_000, cost)
+    assert TASK_MIN_S <= big * cost < TASK_MIN_S + cost and 20_000 / big >= 4
+    huge = task_rows(10_000_000, cost)
+    assert TASK_MAX_S <= huge * cost < TASK_MAX_S + cost  # a kill loses at most ~2 s a worker
+    assert task_rows(100_000, cost) == 12_500  # in between: 8 tasks
+    assert task_rows(1000, None) == 256 and task_rows(10, None) == 10
+    # run_rows takes it from the factory's row_cost_s: the store's batches say so
+
+    class Rows:
+        row_cost_s = 0.01  # a row of 10 ms: 40 rows a task (TASK_MIN_S)
+
+        def __call__(self):
+            return lambda x: x[:, 0] + 1
+
+    x = np.column_stack([np.arange(120.0), np.zeros(120)])
+    y, report = run_rows(x, Rows(), ("i", "b"), tmp_path / "rows", workers=1, progress=False)
+    assert np.array_equal(y, x[:, 0] + 1) and report.done == 120
+    info = json.loads((tmp_path / "rows" / "rows.json").read_text())
+    assert info["batch_size"] == 40 and len(list((tmp_path / "rows" / BATCHES).iterdir())) == 3
+
+
+def test_a_local_cluster_opens_no_dashboard_and_leaves_port_8787_alone():
+    import warnings
+
+    from models.executor import connect
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)  # "Port 8787 is already in use" is one
+        with connect(workers=1) as client:
+            services = client.scheduler_info()["services"]
+            assert client.submit(abs, -3).result() == 3
+    # what the scheduler listens on besides its own port: one HTTP server, not on 8787
+    assert 8787 not in services.values()

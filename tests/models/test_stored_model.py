@@ -46,7 +46,8 @@ def test_the_doe_on_a_dask_scheduler_remakes_the_stored_files_byte_for_byte(tmp_
         )
     for name in ("train", "test"):
         assert files[name]["sha256"] == doe.file_sha256(DATA / f"{name}.csv")
-    assert len(list((tmp_path / "doe").glob("fmu-train-*/batches/b*.npy"))) == 2  # 864 rows
+    # 864 rows of 80 us: 70 ms of work, one task (models.executor.task_rows)
+    assert len(list((tmp_path / "doe").glob("fmu-train-*/batches/b*.npy"))) == 1
 
 
 def test_card_names_the_stored_files():
