@@ -42,6 +42,30 @@ class PureBendTask:
         )
 
 
+class DrawTask:
+    """Callable task: sample -> a 2-D rotary draw result (models.fe.draw2d); sample keys as a
+    pure bend's (wire, die_radius_mm, bend_deg, axis) plus optional element, element_mm,
+    across_elements, gap_mm, clamp_mm."""
+
+    OPTIONS = ("element", "element_mm", "across_elements", "gap_mm", "clamp_mm", "wiper")
+
+    def __init__(self, timeout_s: float = 3600):
+        self.timeout_s = timeout_s
+
+    def __call__(self, sample: dict) -> dict:
+        from models.fe.draw2d import rotary_draw_2d
+
+        wire = Wire(**{k: float(sample[k]) for k in WIRE_KEYS if k in sample})
+        return rotary_draw_2d(
+            wire,
+            float(sample["die_radius_mm"]),
+            float(sample["bend_deg"]),
+            sample.get("axis", "h"),
+            **{k: sample[k] for k in self.OPTIONS if k in sample},
+            timeout_s=self.timeout_s,
+        )
+
+
 # ------------------------------------------------------------------ the FE process of a DoE
 
 #: the quick FE DoE (tests, a first look): few runs on a coarse mesh, seconds each

@@ -156,3 +156,35 @@ def test_keystone_relation_is_the_fit_of_the_stored_fe_points():
     flat = keystone.section_after_bend(4.5, 2.36, 0.7, 1e4)
     assert flat["keystone_ratio"] == pytest.approx(1.0, abs=1e-3)
     assert flat["extent_mm"] == pytest.approx(2.36, rel=1e-5)
+
+
+def test_a_2d_draw_of_bad_input_is_a_one_line_error():
+    from models.fe.draw2d import rotary_draw_2d
+
+    with pytest.raises(FeError, match="bend axis"):
+        rotary_draw_2d(Wire(), 4.0, 20.0, axis="x")
+    with pytest.raises(FeError, match="2-D element must be one of"):
+        rotary_draw_2d(Wire(), 4.0, 20.0, element="S4")
+    with pytest.raises(FeError, match="bend angle"):
+        rotary_draw_2d(Wire(), 4.0, 0.0)
+
+
+@needs_ccx
+def test_a_drawn_bend_wraps_the_die_and_springs_back_about_as_the_beam_says(fmu_path):
+    """The 2-D rotary draw with die contact, checked against what it was not built from: the
+    loaded arc lies on the die (its centerline radius is rho, less the inward shift of the
+    thickened inner side), the tail stands at the die's angle under load (the guide holds it),
+    and the springback is the beam FMU's of the same bend to within what plane strain and the
+    ends make of it (the benchmark, benchmarks/fe_draw.py, measures those)."""
+    from models.fe.draw2d import rotary_draw_2d
+    from plant_fmu.driver import Bender
+
+    res = rotary_draw_2d(Wire(), 4.0, 20.0, "h")
+    rho = 4.0 + 0.1 + 2.36 / 2
+    assert res["loaded_radius_mm"] == pytest.approx(rho, rel=0.03)
+    assert res["loaded_angle_deg"] == pytest.approx(20.0, abs=0.3)
+    with Bender(fmu_path) as bender:
+        bender.set_machine(True, free_length_mm=0.0)
+        arc = bender.bend_part([{"bend_deg": 20.0, "die_radius_mm": 4.0, "axis": "h"}])[0]
+    assert 0.8 * arc["springback_deg"] < res["springback_deg"] < 1.6 * arc["springback_deg"]
+    assert res["final_angle_deg"] < res["loaded_angle_deg"]  # unloading opens the bend

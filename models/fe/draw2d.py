@@ -1,0 +1,428 @@
+"""Rotary draw bending in 2-D (plane strain or plane stress): what the ends of a bend add.
+
+The 3-D draw (models.fe.draw) takes minutes and converges on few cases; the end effect, the
+springback the wire beside the bent arc adds, is a question of the section's extent in the bending
+plane, not of its shape across it. So the wire here is a strip of 8-node quadrilaterals in the
+bending plane (x along the wire, y across its extent t), drawn as the machine draws it:
+
+* the bending die and the wiper: one rigid surface, the die circle of radius R + coating about
+  (0, -t/2 - R - coating) and, from its top point x = 0 on, the straight wiper face y = -t/2
+  under the tail (fixed);
+* the clamp: the wire's first ``clamp_mm`` (x < 0) held rigidly and turned with the die about its
+  axis by the bend angle (a *RIGID BODY), drawing the tail over the wiper onto the die;
+* the pressure die: a rigid face on the tail's outer side, y = t/2 + gap, fixed while bending;
+  the tail slides between wiper and pressure die (frictionless, penalty contact);
+* unloading: the pressure die backs off, the clamp holds its angle, the tail springs back.
+
+Outputs: the total springback (bend angle minus the final angle between the clamped leg and the
+tail's straight part), the arc's own springback (the curvature lost in the middle of the arc,
+times the arc: what the FMU computes with a free length 0) and the effective free length
+
+    L_eff = total / dk - theta / k   (mm),
+
+the straight-wire length that, bent by the recovered curvature dk of the arc, recovers what the
+ends add: the quantity the FMU's ``free_length_mm`` stands for.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from models.fe import ccx, deck
+from models.fe.bend import AXES, Wire, bend_geometry
+from models.fe.errors import FeError
+
+ELEMENTS_2D = ("CPE8R", "CPS8R", "CPE8", "CPS8")
+#: the strip as one layer of 3-D elements, 1 mm thick, held in plane strain (u_z = 0)
+SLAB_ELEMENTS = ("C3D8I",)
+#: penalty stiffness of the contact, MPa per mm of overclosure, in multiples of E
+PENALTY_PER_E = 0.1  # 1 E chattered at the tangent point (cutbacks at 7 to 26 % of the load)
+#: rigid facets: degrees of die arc per facet, mm of straight face per facet
+DIE_FACET_DEG = 1.5
+FACE_FACET_MM = 0.25
+MAX_INCREMENT = 0.05  # of the load step
+
+
+def strip_mesh(x_mm: np.ndarray, y_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict]:
+    """A structured mesh of 8-node quadrilaterals over the grid x (m+1,) by y (k+1,), mm.
+
+    Returns nodes (n, 2) mm, quads (m k, 8) 0-based in ccx's order (corners anticlockwise,
+    then the midsides 1-2, 2-3, 3-4, 4-1) and the node ids of the grid lines: "centre" the
+    middle line y = (y0 + yk) / 2 (k even) as (2m+1,) ordered by x."""
+    m, k = len(x_mm) - 1, len(y_mm) - 1
+    if k % 2:
+        raise FeError("the strip needs an even number of elements across")
+    xs = np.empty(2 * m + 1)
+    xs[0::2], xs[1::2] = x_mm, 0.5 * (x_mm[:-1] + x_mm[1:])
+    ys = np.empty(2 * k + 1)
+    ys[0::2], ys[1::2] = y_mm, 0.5 * (y_mm[:-1] + y_mm[1:])
+    ii, jj = np.meshgrid(np.arange(2 * m + 1), np.arange(2 * k + 1), indexing="ij")
+    keep = ~((ii % 2 == 1) & (jj % 2 == 1))  # serendipity: no centre node
+    ids = -np.ones(ii.shape, int)
+    ids[keep] = np.arange(int(keep.sum()))
+    nodes = np.column_stack([xs[ii[keep]], ys[jj[keep]]])
+    quads = []
+    for a in range(m):
+        for b in range(k):
+            i, j = 2 * a, 2 * b
+            quads.append(
+                [
+                    ids[i, j],
+                    ids[i + 2, j],
+                    ids[i + 2, j + 2],
+                    ids[i, j + 2],
+                    ids[i + 1, j],
+                    ids[i + 2, j + 1],
+                    ids[i + 1, j + 2],
+                    ids[i, j + 1],
+                ]
+            )
+    return nodes, np.array(quads), {"centre": ids[:, k]}
+
+
+def _rigid_strip(curve: np.ndarray, normal: np.ndarray, depth_mm: float) -> tuple:
+    """A row of 4-node quads under a polyline curve (p, 2) (its nodes first), the normal (p, 2)
+    pointing out of the rigid body: nodes (2p, 2) and quads (p-1, 4) anticlockwise."""
+    nodes = np.vstack([curve, curve - depth_mm * normal])
+    p = len(curve)
+    quads = np.array([[i, i + 1, p + i + 1, p + i] for i in range(p - 1)])
+    a = nodes[quads]
+    u, v = a[:, 1] - a[:, 0], a[:, 3] - a[:, 0]
+    area = u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
+    quads[area < 0] = quads[area < 0][:, ::-1]
+    return nodes, quads
+
+
+def die_and_wiper(geo: dict, bend_deg: float, x_end_mm: float) -> tuple[np.ndarray, np.ndarray]:
+    """The die circle from beyond the clamp's final angle to its top, then the wiper face to
+    x_end_mm, as one rigid strip (nodes (n, 2), quads (m, 4))."""
+    r, cy = geo["die_r"], geo["axis_y"]
+    span = bend_deg + 15.0
+    phi = np.radians(np.linspace(span, 0.0, max(8, math.ceil(span / DIE_FACET_DEG)) + 1))
+    arc = np.column_stack([-r * np.sin(phi), cy + r * np.cos(phi)])
+    arc_n = np.column_stack([-np.sin(phi), np.cos(phi)])
+    if x_end_mm <= 0:  # no wiper: the circle goes on past the top, away from the tail
+        phi = np.radians(
+            np.linspace(span, -20.0, max(8, math.ceil((span + 20) / DIE_FACET_DEG)) + 1)
+        )
+        arc = np.column_stack([-r * np.sin(phi), cy + r * np.cos(phi)])
+        return _rigid_strip(arc, np.column_stack([-np.sin(phi), np.cos(phi)]), 0.5)
+    xs = np.linspace(0.0, x_end_mm, max(2, math.ceil(x_end_mm / FACE_FACET_MM)) + 1)[1:]
+    line = np.column_stack([xs, np.full_like(xs, -0.5 * geo["extent"])])
+    curve = np.vstack([arc, line])
+    normal = np.vstack([arc_n, np.tile([0.0, 1.0], (len(xs), 1))])
+    return _rigid_strip(curve, normal, 0.5)
+
+
+def pressure_die(geo: dict, gap_mm: float, x_end_mm: float) -> tuple[np.ndarray, np.ndarray]:
+    """The pressure die's face y = t/2 + gap over x in [-t, x_end_mm] (rigid strip): it reaches
+    back past the tangent point, so that the wire drawn onto the die leaves it by opening a gap,
+    never by sliding off its edge (contact chatter that stopped the load at 6 deg)."""
+    x0 = -geo["extent"]
+    xs = np.linspace(x0, x_end_mm, max(2, math.ceil((x_end_mm - x0) / FACE_FACET_MM)) + 1)
+    curve = np.column_stack([xs, np.full_like(xs, 0.5 * geo["extent"] + gap_mm)])
+    return _rigid_strip(curve, np.tile([0.0, -1.0], (len(xs), 1)), 0.5)
+
+
+def _edge_faces(quads: np.ndarray, nodes: np.ndarray, y_mm: float, x_min_mm: float) -> list:
+    """(element, face) of the strip's boundary edges on y = y_mm with x >= x_min_mm."""
+    out = []
+    for e, q in enumerate(quads):
+        for f in range(4):
+            a, b = nodes[q[f]], nodes[q[(f + 1) % 4]]
+            if abs(a[1] - y_mm) < 1e-9 and abs(b[1] - y_mm) < 1e-9 and min(a[0], b[0]) >= x_min_mm:
+                out.append((e, f"S{f + 1}"))
+    return out
+
+
+def _faces_facing(nodes: np.ndarray, quads: np.ndarray, n_curve: int) -> list:
+    """(element, face) of a rigid strip's edges between two curve nodes (ids < n_curve)."""
+    out = []
+    for e, q in enumerate(quads):
+        for f in range(4):
+            if q[f] < n_curve and q[(f + 1) % 4] < n_curve:
+                out.append((e, f"S{f + 1}"))
+    return out
+
+
+def _surface(name: str, faces: list, first_elem: int) -> list[str]:
+    if not faces:
+        raise FeError(f"contact surface {name} is empty")
+    return [f"*SURFACE, NAME={name}, TYPE=ELEMENT"] + [f"{first_elem + e}, {f}" for e, f in faces]
+
+
+def _3d(nodes: np.ndarray) -> np.ndarray:
+    return np.column_stack([nodes, np.zeros(len(nodes))])
+
+
+def _layers(nodes: np.ndarray, thickness_mm: float = 1.0) -> np.ndarray:
+    """The 2-D nodes (n, 2) at z = 0 and z = thickness: (2n, 3)."""
+    return np.vstack([_3d(nodes), _3d(nodes) + [0.0, 0.0, thickness_mm]])
+
+
+def _extrude(quads: np.ndarray, n_nodes: int) -> np.ndarray:
+    """4-node quads (m, 4), anticlockwise in x-y, as 8-node hexahedra (m, 8) over two layers."""
+    return np.hstack([quads, quads + n_nodes])
+
+
+def draw_geometry(wire: Wire, die_radius_mm: float, bend_deg: float, axis: str) -> dict:
+    """The strip's extent t, the centerline radius rho, the drawn arc and tail lengths, the die."""
+    _, extent, rho = bend_geometry(wire, die_radius_mm, axis)
+    arc_mm = rho * math.radians(bend_deg)
+    return {
+        "extent": extent,
+        "rho": rho,
+        "arc": arc_mm,
+        "tail": arc_mm + 4.0 * extent + 2.0,  # drawn length + a straight part to measure
+        "die_r": die_radius_mm + wire.coating_mm,
+        "axis_y": -0.5 * extent - (die_radius_mm + wire.coating_mm),
+    }
+
+
+def draw_parts(
+    geo: dict,
+    bend_deg: float,
+    element: str,
+    *,
+    clamp_mm: float,
+    element_mm: float,
+    across_elements: int,
+    gap_mm: float,
+    wiper: bool,
+) -> dict:
+    """The meshes (wire, die and wiper, pressure die), node ids (1-based starts), the clamp's
+    nodes, the contact faces and the centerline of the 2-D draw."""
+    if element not in ELEMENTS_2D + SLAB_ELEMENTS:
+        known = ", ".join(ELEMENTS_2D + SLAB_ELEMENTS)
+        raise FeError(f"2-D element must be one of {known}, got {element!r}")
+    t = geo["extent"]
+    # the clamp and the drawn wire meshed apart, so that an element edge lies on the clamp's edge
+    n_clamp = max(2, math.ceil(clamp_mm / element_mm))
+    n_wire = max(4, math.ceil(geo["tail"] / element_mm))
+    x = np.concatenate(
+        [np.linspace(-clamp_mm, 0.0, n_clamp + 1), np.linspace(0.0, geo["tail"], n_wire + 1)[1:]]
+    )
+    nodes, quads, grid = strip_mesh(x, np.linspace(-0.5 * t, 0.5 * t, across_elements + 1))
+    die_n, die_q = die_and_wiper(geo, bend_deg, geo["tail"] + 1.0 if wiper else 0.0)
+    plate_n, plate_q = pressure_die(geo, gap_mm, geo["tail"] + 1.0)
+    # the clamp's jaws hold the faces (a rigid section would make a hinge at its edge that
+    # distorts the first elements beyond convergence)
+    faces = np.isclose(np.abs(nodes[:, 1]), 0.5 * t)
+    clamp = np.flatnonzero((nodes[:, 0] <= 1e-9) & (faces | np.isclose(nodes[:, 0], -clamp_mm)))
+    parts = {
+        "nodes": nodes, "quads": quads, "die_n": die_n, "die_q": die_q, "plate_n": plate_n,
+        "plate_q": plate_q, "clamp": clamp, "centre": grid["centre"], "layers": 1,
+        "win": _edge_faces(quads, nodes, -0.5 * t, 0.0),
+        "wout": _edge_faces(quads, nodes, 0.5 * t, 0.0),
+        "die_f": _faces_facing(die_n, die_q, len(die_n) // 2),
+        "plate_f": _faces_facing(plate_n, plate_q, len(plate_n) // 2),
+        "rigid": "CPE4" if element.startswith("CPE") else "CPS4",
+    }  # fmt: skip
+    return _as_slab(parts) if element in SLAB_ELEMENTS else parts
+
+
+def _as_slab(parts: dict) -> dict:
+    """The 2-D parts as one layer of hexahedra (corners only, two node layers): a quad's edge
+    f is the hexahedron's face f + 2."""
+    n_w, n_d, n_p = len(parts["nodes"]), len(parts["die_n"]), len(parts["plate_n"])
+    out = dict(parts, layers=2, rigid="C3D8", centre=parts["centre"][0::2])
+    for key, n in (("quads", n_w), ("die_q", n_d), ("plate_q", n_p)):
+        out[key] = _extrude(parts[key][:, :4], n)
+    for key in ("win", "wout", "die_f", "plate_f"):
+        out[key] = [(e, f"S{int(f[1:]) + 2}") for e, f in parts[key]]
+    out["clamp"] = np.concatenate([parts["clamp"], parts["clamp"] + n_w])
+    return out
+
+
+def draw2d_deck(
+    wire: Wire,
+    geo: dict,
+    bend_deg: float,
+    element: str,
+    *,
+    clamp_mm: float,
+    element_mm: float,
+    across_elements: int,
+    gap_mm: float,
+    wiper: bool = True,
+) -> tuple[str, dict]:
+    """The ccx deck of the 2-D rotary draw and what the reader needs (the strip mesh)."""
+    kw = dict(clamp_mm=clamp_mm, element_mm=element_mm, across_elements=across_elements)
+    p = draw_parts(geo, bend_deg, element, gap_mm=gap_mm, wiper=wiper, **kw)
+    slab, k = p["layers"] == 2, p["layers"]
+    die0 = k * len(p["nodes"]) + 1
+    plate0 = die0 + k * len(p["die_n"])
+    ref = plate0 + k * len(p["plate_n"])
+    e_die = len(p["quads"]) + 1
+    e_plate = e_die + len(p["die_q"])
+    xyz = _layers if slab else _3d
+    lines = ["** 2-D rotary draw bending, hairpin-watch models.fe.draw2d"]
+    lines += deck.nodes_block(xyz(p["nodes"]), nset="NWIRE")
+    lines += deck.nodes_block(xyz(p["die_n"]), first_id=die0, nset="NDIE")
+    lines += deck.nodes_block(xyz(p["plate_n"]), first_id=plate0, nset="NPLATE")
+    lines += deck.nodes_block(np.array([[0.0, geo["axis_y"], 0.0]] * 2), first_id=ref, nset="NREF")
+    lines += _elements(p["quads"], element, "EWIRE", 1, 1)
+    lines += _elements(p["die_q"], p["rigid"], "EDIE", e_die, die0)
+    lines += _elements(p["plate_q"], p["rigid"], "EPLATE", e_plate, plate0)
+    lines += deck.nset_block("CLAMP", p["clamp"])
+    if slab:
+        lines += deck.nset_block("PSTRAIN", np.setdiff1d(np.unique(p["quads"]), p["clamp"]))
+    lines += _surface("WIN", p["win"], 1) + _surface("WOUT", p["wout"], 1)
+    lines += _surface("DIE", p["die_f"], e_die) + _surface("PLATE", p["plate_f"], e_plate)
+    table = deck.swift_table(wire.swift_k_mpa, wire.swift_eps0, wire.swift_n)
+    lines += deck.material("CU", wire.youngs_modulus_gpa, wire.poisson, table)
+    lines += ["*MATERIAL, NAME=TOOL", "*ELASTIC", "210000, 0.3"]
+    for elset, mat in (("EWIRE", "CU"), ("EDIE", "TOOL"), ("EPLATE", "TOOL")):
+        lines += [f"*SOLID SECTION, ELSET={elset}, MATERIAL={mat}", "1."]
+    lines += [f"*RIGID BODY, NSET=CLAMP, REF NODE={ref}, ROT NODE={ref + 1}"]
+    lines += [
+        "*SURFACE INTERACTION, NAME=SI",
+        "*SURFACE BEHAVIOR, PRESSURE-OVERCLOSURE=LINEAR",
+        f"{PENALTY_PER_E * 1000.0 * wire.youngs_modulus_gpa:.6g}",
+    ]
+    for pair in ("WIN, DIE", "WOUT, PLATE"):
+        lines += ["*CONTACT PAIR, INTERACTION=SI, TYPE=SURFACE TO SURFACE", pair]
+    fixed = ["NDIE, 1, 3", "NPLATE, 1, 3", f"{ref}, 1, 3", f"{ref + 1}, 1, 2", "PSTRAIN, 3, 3"]
+    lines += ["*BOUNDARY", *(fixed if slab else [f[:-1] + "2" for f in fixed[:4]])]
+    theta = math.radians(bend_deg)
+    lines += _steps(ref + 1, theta)
+    ids = {"nodes": p["nodes"], "centre": p["centre"], "theta": theta}
+    return "\n".join(lines) + "\n", {**ids, "elements": len(p["quads"])}
+
+
+def _steps(rot_node: int, theta_rad: float) -> list[str]:
+    """Load: the clamp turns by theta; unload: the tools let go (the contact pairs removed:
+    springback opens the bend away from the die, and a pressure die backed off chattered on
+    the separating tail), the clamp holds its angle."""
+    out = ["*NODE PRINT, NSET=NWIRE, FREQUENCY=100000", "U"]
+    lines = ["*STEP, NLGEOM, INC=20000", "*STATIC", f"0.005, 1.0, 1e-8, {MAX_INCREMENT}"]
+    lines += ["*BOUNDARY", f"{rot_node}, 3, 3, {theta_rad:.12g}", *out, "*END STEP"]
+    lines += ["*STEP, NLGEOM, INC=20000", "*STATIC", "0.1, 1.0, 1e-8, 0.25"]
+    for pair in ("WIN, DIE", "WOUT, PLATE"):
+        lines += ["*MODEL CHANGE, TYPE=CONTACT PAIR, REMOVE", pair]
+    return [*lines, *out, "*END STEP"]
+
+
+def _elements(conn: np.ndarray, element: str, elset: str, first: int, offset: int) -> list[str]:
+    rows = np.asarray(conn, int) + offset
+    body = [", ".join(map(str, [first + e, *r])) for e, r in enumerate(rows)]
+    return [f"*ELEMENT, TYPE={element}, ELSET={elset}", *body]
+
+
+def _direction(points: np.ndarray) -> np.ndarray:
+    """The unit direction (2,) of the line through points (n, 2), pointing along +x of the fit."""
+    d = np.linalg.svd(points - points.mean(axis=0))[2][0]
+    return d if d @ (points[-1] - points[0]) > 0 else -d
+
+
+def _turn_deg(a: np.ndarray, b: np.ndarray) -> float:
+    """Signed angle (deg) from direction a to direction b, anticlockwise positive."""
+    return math.degrees(math.atan2(a[0] * b[1] - a[1] * b[0], a @ b))
+
+
+def _curvature(centre: np.ndarray, x0: np.ndarray, lo: float, hi: float) -> float:
+    """Mean curvature (1/mm) of the centerline (n, 2) between the material points x0 in [lo, hi]
+    (the turn of its tangent over its length, clockwise positive: the bend's sense)."""
+    sel = np.flatnonzero((x0 >= lo) & (x0 <= hi))
+    if len(sel) < 3:  # a short arc: the three points nearest its middle
+        sel = np.sort(np.argsort(np.abs(x0 - 0.5 * (lo + hi)))[:3])
+    p = centre[sel[0] : sel[-1] + 1]
+    seg = np.diff(p, axis=0)
+    ds = np.hypot(seg[:, 0], seg[:, 1])
+    # the first and last segments' directions are those at their midpoints
+    length = float(np.sum(ds) - 0.5 * (ds[0] + ds[-1]))
+    return -math.radians(_turn_deg(seg[0], seg[-1])) / length
+
+
+def draw_measures(
+    nodes: np.ndarray, centre: np.ndarray, pos: np.ndarray, geo: dict, theta_rad: float
+) -> dict:
+    """Angles and the arc's curvature of one state (pos (n, 2) mm: nodes displaced). The clamped
+    leg's direction is the clamp's rotation (its jaws are rigid; a fit to its centerline would
+    bend with the hinge at its edge)."""
+    x0 = nodes[centre, 0]
+    c = pos[centre]
+    clamp = np.array([math.cos(theta_rad), math.sin(theta_rad)])
+    tail = _direction(c[x0 >= geo["arc"] + 2.5 * geo["extent"]])
+    return {
+        "angle_deg": -_turn_deg(clamp, tail),  # the clamped leg turns anticlockwise
+        "curvature_per_mm": _curvature(c, x0, 0.25 * geo["arc"], 0.75 * geo["arc"]),
+    }
+
+
+def read_draw(dat: Path, ids: dict, geo: dict) -> dict:
+    """Springback, the arc's share and the effective free length from a 2-D draw's .dat."""
+    tables = ccx.read_dat(dat)
+    nodes = ids["nodes"]
+    states = {}
+    for label, before in (("loaded", 1.0), ("final", None)):
+        table = ccx.last(tables, "displacements", "NWIRE", before_s=before)
+        if label == "final" and table.time_s < 2.0 - 1e-9:
+            raise FeError("ccx output has no converged unloading step")
+        pos = nodes.copy()
+        ok = table.ids <= len(nodes)
+        pos[table.ids[ok] - 1] += table.values[ok, :2]
+        states[label] = draw_measures(nodes, ids["centre"], pos, geo, ids["theta"])
+    theta_deg = math.degrees(ids["theta"])
+    k_l, k_f = states["loaded"]["curvature_per_mm"], states["final"]["curvature_per_mm"]
+    dk = k_l - k_f
+    total_deg = theta_deg - states["final"]["angle_deg"]
+    return {
+        "springback_deg": total_deg,
+        "arc_springback_deg": theta_deg * dk / k_l,
+        "free_length_mm": math.radians(total_deg) / dk - ids["theta"] / k_l,
+        "loaded_angle_deg": states["loaded"]["angle_deg"],
+        "final_angle_deg": states["final"]["angle_deg"],
+        "loaded_radius_mm": 1.0 / k_l,
+        "recovered_curvature_per_mm": dk,
+    }
+
+
+def rotary_draw_2d(
+    wire: Wire,
+    die_radius_mm: float,
+    bend_deg: float,
+    axis: str = "h",
+    element: str = "C3D8I",
+    *,
+    clamp_mm: float = 3.0,
+    element_mm: float = 0.3,
+    across_elements: int = 8,
+    gap_mm: float = 0.02,
+    wiper: bool = True,
+    work_dir: Path | None = None,
+    timeout_s: float = 3600,
+) -> dict:
+    """One 2-D rotary draw bend (module docstring). element: CPE8 / CPE8R (plane strain, a wide
+    section) or CPS8 / CPS8R (plane stress, a narrow one); the rest of the mesh and the guide's
+    gap as named. Returns springback_deg, arc_springback_deg, free_length_mm, the loaded and
+    final angles between the legs, the loaded radius of the arc's centerline, the run's time.
+    FeError when ccx does not converge."""
+    if axis not in AXES:
+        raise FeError(f"bend axis must be 'h' or 'w', got {axis!r}")
+    if not 0 < bend_deg <= 120:
+        raise FeError(f"bend angle must lie in (0, 120] deg, got {bend_deg}")
+    geo = draw_geometry(wire, die_radius_mm, bend_deg, axis)
+    text, ids = draw2d_deck(
+        wire,
+        geo,
+        bend_deg,
+        element,
+        clamp_mm=clamp_mm,
+        element_mm=element_mm,
+        across_elements=across_elements,
+        gap_mm=gap_mm,
+        wiper=wiper,
+    )
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="fe-draw2d-") as tmp:
+        run_dir = Path(work_dir) if work_dir is not None else Path(tmp)
+        dat = ccx.run(text, run_dir, name="draw2d", threads=1, timeout_s=timeout_s)
+        out = read_draw(dat, ids, geo)
+    out.update({"elements": int(ids["elements"]), "run_s": time.perf_counter() - t0})
+    return out
