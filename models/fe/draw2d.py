@@ -252,8 +252,16 @@ def draw2d_deck(
     wiper: bool = True,
 ) -> tuple[str, dict]:
     """The ccx deck of the 2-D rotary draw and what the reader needs (the strip mesh)."""
-    kw = dict(clamp_mm=clamp_mm, element_mm=element_mm, across_elements=across_elements)
-    p = draw_parts(geo, bend_deg, element, gap_mm=gap_mm, wiper=wiper, **kw)
+    p = draw_parts(
+        geo,
+        bend_deg,
+        element,
+        clamp_mm=clamp_mm,
+        element_mm=element_mm,
+        across_elements=across_elements,
+        gap_mm=gap_mm,
+        wiper=wiper,
+    )
     slab, k = p["layers"] == 2, p["layers"]
     die0 = k * len(p["nodes"]) + 1
     plate0 = die0 + k * len(p["die_n"])
