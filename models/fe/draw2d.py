@@ -21,7 +21,9 @@ times the arc: what the FMU computes with a free length 0) and the effective fre
     L_eff = total / dk - theta / k   (mm),
 
 the straight-wire length that, bent by the recovered curvature dk of the arc, recovers what the
-ends add: the quantity the FMU's ``free_length_mm`` stands for.
+ends add: the quantity the FMU's ``free_length_mm`` stands for. That split of one run needs an arc
+longer than the ends' reach (the extent t); where the draw converges today (up to ~2.3 mm drawn)
+it is not, and benchmarks/fe_draw.py takes the ends from the springback's line in the angle instead.
 """
 
 from __future__ import annotations
