@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from geometry import rows
 from geometry.curve import derivatives, resample, transport_frame
 
 
@@ -37,26 +38,36 @@ def section_coordinates(
     tree = cKDTree(samples)
     # both cores: the query is the cut's largest single step
     dist, sec = tree.query(points, k=1, distance_upper_bound=reach_mm, workers=2)
-    ok = np.isfinite(dist)
-    idx = np.flatnonzero(ok)
-    sec = sec[ok]
-    d = points[idx] - samples[sec]
-    tt = t[sec]
-    a = np.sum(d * tt, axis=1)
-    kv = k[sec]
-    kap = np.linalg.norm(kv, axis=1)
+    idx = np.flatnonzero(np.isfinite(dist))
+    sec = np.take(sec, idx)
+    d = rows.take(points, idx) - rows.take(samples, sec)
+    tt = rows.take(t, sec)
+    a = rows.dot(d, tt)
+    # only the points in their sample's slab are unbent
+    slab = np.flatnonzero(np.abs(a) <= (0.75 * spacing_mm if slab_mm is None else slab_mm))
+    # sorted by section, stably (on 16 bits a radix sort: cuts are fewer than 65536)
+    key = np.take(sec, slab)
+    slab = slab[
+        np.argsort(key.astype(np.uint16) if len(samples) <= 1 << 16 else key, kind="stable")
+    ]
+    idx, sec, d, tt, a = (
+        np.take(idx, slab),
+        np.take(sec, slab),
+        rows.take(d, slab),
+        rows.take(tt, slab),
+        np.take(a, slab),
+    )
+    kv = rows.take(k, sec)
+    kap = rows.norm(kv)
     n = kv / np.maximum(kap, 1e-12)[:, None]
-    un = np.sum(d * n, axis=1)
+    un = rows.dot(d, n)
     # exact unbending about the local curvature center (stable form, -> un for kap -> 0)
     un2 = (2.0 * un - kap * (un * un + a * a)) / (
         1.0 + np.sqrt((1.0 - kap * un) ** 2 + (kap * a) ** 2)
     )
     inplane = d - a[:, None] * tt + (un2 - un)[:, None] * n
-    slab = np.abs(a) <= (0.75 * spacing_mm if slab_mm is None else slab_mm)
-    uv = np.stack([np.sum(inplane * e1[sec], axis=1), np.sum(inplane * e2[sec], axis=1)], 1)
-    order = np.flatnonzero(slab)
-    order = order[np.argsort(sec[order], kind="stable")]
-    return uv[order], sec[order], idx[order]
+    uv = np.stack([rows.dot(inplane, rows.take(e1, sec)), rows.dot(inplane, rows.take(e2, sec))], 1)
+    return uv, sec, idx
 
 
 @dataclass
@@ -115,6 +126,6 @@ def cut(
     if not curved:
         k = np.zeros_like(k)
     e1, e2 = transport_frame(t)
-    pts = points[index]
+    pts = rows.take(points, index)
     uv, sec, used = section_coordinates(pts, samples, t, k, e1, e2, spacing_mm, reach_mm, slab_mm)
     return Cuts(samples, t, e1, e2, k, spacing_mm, pts, uv, sec, index[used])

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from geometry import readers
+from geometry import readers, rows
 from geometry.errors import ScanError
 from geometry.source import ScanSource, Source, as_source
 
@@ -71,7 +71,7 @@ def _corner_normals(tri: readers.Triangles) -> tuple[np.ndarray, np.ndarray, np.
     for k in range(3):  # each corner adds its face's normal to its vertex
         for j in range(3):
             corner_n[:, j] += np.bincount(ids[:, k], weights=normals[:, j], minlength=n_v)
-    corner_n /= np.maximum(np.linalg.norm(corner_n, axis=1, keepdims=True), 1e-30)
+    corner_n /= np.maximum(rows.norm(corner_n), 1e-30)[:, None]
     return ids, corner_n, normals
 
 
@@ -83,9 +83,10 @@ def face_weights(ids: np.ndarray, corner_n: np.ndarray, normals: np.ndarray) -> 
     weights = np.empty(len(ids))
     for i in range(0, len(ids), _AREA_CHUNK):
         f = ids[i : i + _AREA_CHUNK]
-        mean_n = corner_n[f[:, 0]] + corner_n[f[:, 1]] + corner_n[f[:, 2]]
-        mean_n /= np.maximum(np.linalg.norm(mean_n, axis=1, keepdims=True), 1e-30)
-        weights[i : i + len(f)] = np.sum(normals[i : i + len(f)] * mean_n, axis=1)
+        mean_n = rows.take(corner_n, f[:, 0]) + rows.take(corner_n, f[:, 1])
+        mean_n += rows.take(corner_n, f[:, 2])
+        mean_n /= np.maximum(rows.norm(mean_n), 1e-30)[:, None]
+        weights[i : i + len(f)] = rows.dot(normals[i : i + len(f)], mean_n)
     return 0.5 * np.maximum(weights, 0.0)
 
 
@@ -111,16 +112,18 @@ def surface_samples(
     r2 = rng.random(n_points)
     w = np.stack([1.0 - s, s * (1.0 - r2), s * r2], axis=1)  # barycentric (n, 3)
     p = np.einsum("nk,nkj->nj", w, c)
-    n = corner_n[ids[fid]]  # (n, 3, 3): the corners' normals
+    n = np.take(corner_n, rows.take(ids, fid), axis=0)  # (n, 3, 3): the corners' normals
     # Phong: the mean of the point's projections onto the corners' tangent planes; only on
     # small faces off no crease (a long sliver lies on a flat, and a normal averaged across a
     # crease or an end face's edge says nothing of the surface inside the face)
-    face_n = normals[fid] / np.maximum(np.linalg.norm(normals[fid], axis=1, keepdims=True), 1e-30)
-    edge = np.max(np.linalg.norm(c - np.roll(c, 1, axis=1), axis=2), axis=1)
+    face_n = rows.take(normals, fid)
+    face_n = face_n / np.maximum(rows.norm(face_n), 1e-30)[:, None]
+    edge = np.maximum.reduce([rows.norm(c[:, k] - c[:, k - 1]) for k in range(3)])
     smooth = (np.einsum("nkj,nj->nk", n, face_n).min(axis=1) > PHONG_CREASE) & (
         edge < PHONG_EDGE_MM
     )
-    lift = np.einsum("nk,nkj->nj", w, -np.sum((p[:, None] - c) * n, axis=2)[..., None] * n)
+    off = -np.stack([rows.dot(p - c[:, k], n[:, k]) for k in range(3)], 1)
+    lift = np.einsum("nk,nkj->nj", w, off[..., None] * n)
     return p + PHONG * lift * smooth[:, None]
 
 

@@ -28,6 +28,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from geometry import rows
+
 #: the prior, as standard deviations (mm for the sizes, 1 for the tapers): a common offset of
 #: both half sizes, each half size alone, each taper; NOISE_MM scales it against the data
 PRIOR_OFFSET_MM = 0.1
@@ -69,11 +71,11 @@ def _edges(shape: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return a, b, c
 
 
-def inner_vertices(shape: np.ndarray, r: float) -> np.ndarray:
-    """Corner circles' centres (k, 4, 2) mm of shapes (k, 4): the inner lines (moved in by r)
-    meet there; corner 0 top right, 1 top left, 2 bottom left, 3 bottom right."""
+def inner_vertices(shape: np.ndarray, r: float | np.ndarray) -> np.ndarray:
+    """Corner circles' centres (k, 4, 2) mm of shapes (k, 4): the inner lines (moved in by r,
+    mm, one or (k,)) meet there; corner 0 top right, 1 top left, 2 bottom left, 3 bottom right."""
     a, b, c = _edges(shape)
-    c = c - r
+    c = c - np.reshape(r, (-1, 1))
     out = np.empty((len(shape), 4, 2))
     for k, (i, j) in enumerate(_CORNERS):
         det = a[:, i] * b[:, j] - a[:, j] * b[:, i]
@@ -83,19 +85,17 @@ def inner_vertices(shape: np.ndarray, r: float) -> np.ndarray:
 
 
 def _vertex_jacobian(shape: np.ndarray, r: float) -> np.ndarray:
-    """d(inner vertices)/d(shape, r): (k, 4 corners, 2, 5) by central differences."""
-    out = np.empty((len(shape), 4, 2, 5))
-    for p in range(5):
-        step = 1e-6
-        lo, hi = shape.copy(), shape.copy()
-        r_lo, r_hi = r, r
-        if p < 4:
-            lo[:, p] -= step
-            hi[:, p] += step
-        else:
-            r_lo, r_hi = r - step, r + step
-        out[..., p] = (inner_vertices(hi, r_hi) - inner_vertices(lo, r_lo)) / (2 * step)
-    return out
+    """d(inner vertices)/d(shape, r): (k, 4 corners, 2, 5) by central differences (the ten
+    shifted shapes in one batch: rows 2 p k.. the lower, (2 p + 1) k.. the upper of p)."""
+    step, k = 1e-6, len(shape)
+    shifted = np.tile(shape, (10, 1))
+    radius = np.full(10 * k, float(r))
+    for p in range(4):
+        shifted[2 * p * k : (2 * p + 1) * k, p] -= step
+        shifted[(2 * p + 1) * k : (2 * p + 2) * k, p] += step
+    radius[8 * k : 9 * k], radius[9 * k :] = r - step, r + step
+    v = inner_vertices(shifted, radius).reshape(5, 2, k, 4, 2)
+    return np.moveaxis((v[:, 1] - v[:, 0]) / (2 * step), 0, -1)
 
 
 @dataclass
@@ -127,7 +127,7 @@ def keystone_distance(
     its vertex where the foot falls beyond the edge's ends, minus r. The two flanks (and the two
     flats) mirror each other, so the nearer of each pair is found from |x| (|y|).
     """
-    hw, hh, tx, ty = (shape[sec, i] for i in range(4))
+    hw, hh, tx, ty = np.take(np.ascontiguousarray(shape.T), sec, axis=1)
     x, y = q[:, 0], q[:, 1]
     ny, nx = np.sqrt(1.0 + ty * ty), np.sqrt(1.0 + tx * tx)
     sx, sy = np.where(x >= 0.0, 1.0, -1.0), np.where(y >= 0.0, 1.0, -1.0)
@@ -135,31 +135,29 @@ def keystone_distance(
     f_flat = (tx * x + np.abs(y) - hh) / nx
     flank = f_flank >= f_flat
     fe = np.where(flank, f_flank, f_flat)  # signed distance to the nearest side's line
-    edge = np.where(flank, np.where(sx > 0, 0, 2), np.where(sy > 0, 1, 3))
-    n_edge = np.where(flank[:, None], np.stack([sx, ty], 1) / ny[:, None],
-                      np.stack([tx, sy], 1) / nx[:, None])  # fmt: skip
-    verts = inner_vertices(shape, r).reshape(-1, 2)
-    v_start = verts[4 * sec + (edge + 3) % 4]  # edge k runs from corner k - 1 to corner k
-    t = verts[4 * sec + edge] - v_start
-    length = np.maximum(np.hypot(t[:, 0], t[:, 1]), 1e-12)
+    edge = np.where(flank, 1.0 - sx, 2.0 - sy).astype(np.intp)  # 0 right, 1 top, 2 left, 3 bottom
+    n_edge = np.stack([np.where(flank, sx / ny, tx / nx), np.where(flank, ty / ny, sy / nx)], 1)
+    verts, starts, edges, lengths = _edge_table(shape, r)
+    key = 4 * sec + edge  # edge k runs from corner k - 1 to corner k
+    v_start, t, length = rows.take(starts, key), rows.take(edges, key), np.take(lengths, key)
     tau = ((q[:, 0] - v_start[:, 0]) * t[:, 0] + (q[:, 1] - v_start[:, 1]) * t[:, 1]) / length
     before, beyond = tau < 0.0, tau > length
     corner = np.where(before, (edge + 3) % 4, edge)
     in_corner = before | beyond
-    d = q - verts[4 * sec + corner]
+    d = q - rows.take(verts, 4 * sec + corner)
     dn = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-12)
     grad = np.where(in_corner[:, None], d / dn[:, None], n_edge)
     sd = np.where(in_corner, dn - r, fe)
     jac = None
     if jacobian:
-        jac = np.zeros((len(q), 5))
+        jac = np.zeros((5, len(q))).T  # (columns contiguous: the fit takes them as rows)
         jac[:, 0] = np.where(flank, -1.0 / ny, 0.0)
         jac[:, 1] = np.where(flank, 0.0, -1.0 / nx)
         jac[:, 2] = np.where(flank, 0.0, x / nx - fe * tx / (nx * nx))
         jac[:, 3] = np.where(flank, y / ny - fe * ty / (ny * ny), 0.0)
         ic = np.flatnonzero(in_corner)
         if len(ic):  # -grad . d(vertex) / d(shape, r), and -1 for r itself
-            dv = _vertex_jacobian(shape, r).reshape(-1, 2, 5)[4 * sec[ic] + corner[ic]]
+            dv = rows.take(_vertex_jacobian(shape, r).reshape(-1, 2, 5), 4 * sec[ic] + corner[ic])
             jac[ic] = -np.einsum("kj,kjp->kp", grad[ic], dv)
             jac[ic, 4] -= 1.0
     if not positions:  # a Gauss-Newton step needs none
@@ -167,6 +165,18 @@ def keystone_distance(
     along = np.where(in_corner, _corner_along(grad, n_edge, before), tau / length)
     feature = np.where(in_corner, 4 + corner, edge)
     return Distance(sd, grad, jac, feature, np.clip(along, 0.0, 1.0))
+
+
+def _edge_table(
+    shape: np.ndarray, r: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per station and edge (row 4 station + edge; edge k runs from corner k - 1 to corner k)
+    of shapes (n, 4): (its end, inner corner k (4 n, 2) mm, its start (4 n, 2) mm, the vector
+    from start to end (4 n, 2) mm, its length (4 n,) mm, at least 1e-12)."""
+    verts = inner_vertices(shape, r)
+    starts = np.roll(verts, 1, axis=1).reshape(-1, 2)
+    edges = verts.reshape(-1, 2) - starts
+    return verts.reshape(-1, 2), starts, edges, np.maximum(np.hypot(*edges.T), 1e-12)
 
 
 def _corner_along(grad: np.ndarray, n_edge: np.ndarray, before: np.ndarray) -> np.ndarray:
@@ -185,7 +195,7 @@ def frame_points(
     """Points uv (m, 2) mm in their sections' planes -> (q (m, 2) mm in the stations' frames,
     cos (m,), sin (m,) of their theta)."""
     cs, sn = np.cos(theta)[sec], np.sin(theta)[sec]
-    d = uv - center[sec]
+    d = uv - rows.take(center, sec)
     return np.stack([cs * d[:, 0] + sn * d[:, 1], -sn * d[:, 0] + cs * d[:, 1]], axis=1), cs, sn
 
 

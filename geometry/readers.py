@@ -96,12 +96,14 @@ class Triangles:
             )
         ids = np.empty(len(key), np.int32)
         next_id = 0
+        part = (key >> np.uint64(64 - _PART_BITS)).astype(np.uint8)
         for p in range(1 << _PART_BITS):
-            where = np.flatnonzero((key >> np.uint64(64 - _PART_BITS)) == p)
-            order = np.argsort(key[where])
-            ks = key[where[order]]
+            where = np.flatnonzero(part == p)
+            ks = np.take(key, where)
+            order = np.argsort(ks)
+            where, ks = np.take(where, order), np.take(ks, order)
             new = np.r_[True, ks[1:] != ks[:-1]] if len(ks) else np.zeros(0, bool)
-            ids[where[order]] = next_id + np.cumsum(new, dtype=np.int32) - 1
+            ids[where] = next_id + np.cumsum(new, dtype=np.int32) - 1
             next_id += int(new.sum())
         return ids.reshape(-1, 3)
 

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from geometry import rows
+
 
 def _rr_parts(a: np.ndarray, hw: float, hh: float, r: float):
     """Pieces of the rounded-rectangle distance for |q| = a (m, 2) mm: offsets dx, dy from the
@@ -45,7 +47,7 @@ def _frame_parts(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`to_section_frame` and the rotation it applied per point: (q (m, 2), cos (m,), sin (m,))."""
     cs, sn = np.cos(theta)[sec], np.sin(theta)[sec]
-    d = uv - center[sec]
+    d = uv - rows.take(center, sec)
     q = np.stack([cs * d[:, 0] + sn * d[:, 1], -sn * d[:, 0] + cs * d[:, 1]], axis=1)
     return q, cs, sn
 
