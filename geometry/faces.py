@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from geometry import rows
 from geometry.cuts import Cuts
 from geometry.keystone import Distance, Keystones, face_positions, keystone_distance
 
@@ -52,7 +53,7 @@ def by_faces(
         [cs * offset[:, 0] - sn * offset[:, 1], sn * offset[:, 0] + cs * offset[:, 1]], axis=1
     )
     fit.shape[:, :2] = np.where(faces > 0, half, fit.shape[:, :2])
-    return q - offset[c.sec], dist, faces
+    return q - rows.take(offset, c.sec), dist, faces
 
 
 def _face_centers(

@@ -348,13 +348,16 @@ def coverage(
     pieces[:, 0::2], pieces[:, 1::2] = flats, 0.5 * np.pi * r
     start = np.cumsum(pieces, axis=1) - pieces
     piece = np.where(feat < 4, 2 * feat, 2 * (feat - 4) + 1)
-    position = (start[s, piece] + along * pieces[s, piece]) / pieces[s].sum(axis=1)
+    at = s * 8 + piece
+    position = (np.take(start, at) + along * np.take(pieces, at)) / np.take(pieces.sum(axis=1), s)
     bins = np.minimum((position * COVERAGE_BINS).astype(int), COVERAGE_BINS - 1)
-    seen = np.bincount(np.unique(s * COVERAGE_BINS + bins) // COVERAGE_BINS, minlength=n_sec)
+    held = np.bincount(s * COVERAGE_BINS + bins, minlength=n_sec * COVERAGE_BINS) > 0
+    seen = held.reshape(n_sec, COVERAGE_BINS).sum(axis=1)
     flat = feat < 4
     sbin = np.minimum((along[flat] * SIDE_BINS).astype(int), SIDE_BINS - 1)
     skey = (s[flat] * 4 + feat[flat]) * SIDE_BINS + sbin
-    side_seen = np.bincount(np.unique(skey) // SIDE_BINS, minlength=4 * n_sec).reshape(n_sec, 4)
+    held = np.bincount(skey, minlength=4 * n_sec * SIDE_BINS) > 0
+    side_seen = held.reshape(n_sec, 4, SIDE_BINS).sum(axis=2)
     return Coverage(seen / COVERAGE_BINS, side_seen >= SIDE_SEEN * SIDE_BINS)
 
 
@@ -417,9 +420,11 @@ def face_positions(
     """
     n_sec = len(shape)
     mid = inlier & (dist.feature < 4) & (dist.along > 0.1) & (dist.along < 0.9)
-    key = sec[mid] * 4 + dist.feature[mid]
-    u = np.where(dist.feature[mid] % 2 == 0, q[mid, 1], q[mid, 0])  # along the face
-    res = dist.sd[mid]
+    mid = np.flatnonzero(mid)
+    feature = np.take(dist.feature, mid)
+    key = np.take(sec, mid) * 4 + feature
+    u = np.where(feature % 2 == 0, np.take(q[:, 1], mid), np.take(q[:, 0], mid))  # along the face
+    res = np.take(dist.sd, mid)
     n, su, suu, sr, sur = (
         np.bincount(key, weights=w, minlength=4 * n_sec).reshape(n_sec, 4)
         for w in (np.ones_like(u), u, u * u, res, u * res)

@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 
+from geometry import rows
 from geometry.curve import arc_length
 from geometry.elements import fit_line_robust
 from geometry.section import rr_distance
@@ -45,7 +46,7 @@ def end_position(
     rel = points - anchor
     proj = rel @ d
     near = (proj > -3.0) & (proj < 15.0)
-    rel, proj = rel[near], proj[near]
+    rel, proj = rows.select(rel, near), proj[near]
     lat = rel - proj[:, None] * d
     if aw is None:  # any lateral axes
         aw = np.cross(d, [1.0, 0.0, 0.0] if abs(d[0]) < 0.9 else [0.0, 1.0, 0.0])
@@ -76,7 +77,9 @@ def _cells_top(uv: np.ndarray, pr: np.ndarray, cell_mm: float = CELL_MM) -> floa
     cell_mm square) of the farthest projection pr (k,) in each. A spike on an end face throws
     its faces' samples a millimetre beyond the end, many of them, but over a cell or two."""
     key = np.floor(uv / cell_mm).astype(np.int64)
-    _, cell = np.unique(key, axis=0, return_inverse=True)
+    key -= key.min(axis=0)
+    # one integer a cell (the same cells as the pairs'; the median takes no order of them)
+    _, cell = np.unique(key[:, 0] * (int(key[:, 1].max()) + 1) + key[:, 1], return_inverse=True)
     top = np.full(int(cell.max()) + 1, -np.inf)
     np.maximum.at(top, cell.ravel(), pr)
     return float(np.median(top))
