@@ -25,10 +25,12 @@ still places its mid-width right. :func:`coverage` says how much of each contour
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from geometry import rows
+from geometry.halves import Half, in_halves
 
 #: the prior, as standard deviations (mm for the sizes, 1 for the tapers): a common offset of
 #: both half sizes, each half size alone, each taper; NOISE_MM scales it against the data
@@ -276,6 +278,7 @@ def fit_keystones(
     reference: np.ndarray,
     tapers_sd: np.ndarray,
     clips_mm: tuple[float, ...] = (0.3, 0.15, 0.08, 0.06),
+    halves: bool = True,
 ) -> Fit:
     """Robust pose and shape of every station's keystone.
 
@@ -283,8 +286,21 @@ def fit_keystones(
     radius mm; start: poses and shapes to start from (n_sec rows); reference (n_sec, 4) or
     (4,): the prior's mean shape. One Gauss-Newton step per clip (mm) of the Tukey weights; the
     rms and inliers are scored with the last clip. A station with fewer than 6 inliers keeps its
-    start. Returns :class:`Fit`.
+    start. Returns :class:`Fit`. halves: the stations fitted as two halves on two threads
+    (:mod:`geometry.halves`; the same result).
     """
+    if halves:
+        ref = np.broadcast_to(np.asarray(reference, dtype=float), (n_sec, 4))
+
+        def half(h: Half) -> Fit:
+            st = h.stations
+            part = Keystones(
+                start.center[st], start.theta[st], start.shape[st], np.zeros(0), np.zeros(0)
+            )
+            return fit_keystones(uv[h.points], h.sec, h.n_sec, r, part, ref[st], tapers_sd[st],
+                                 clips_mm, halves=False)  # fmt: skip
+
+        return _joined(in_halves(half, sec, n_sec))
     c = np.array(start.center, dtype=float, copy=True)
     th = np.array(start.theta, dtype=float, copy=True)
     s = np.array(start.shape, dtype=float, copy=True)
@@ -323,6 +339,21 @@ def fit_keystones(
     ss = np.bincount(sec, weights=np.where(inl, dist.sd**2, 0.0), minlength=n_sec)
     rms = np.sqrt(ss / np.maximum(n_in, 1.0))
     return Fit(Keystones(c, th, s, rms, n_in.astype(int)), q, dist)
+
+
+def _joined(fits: list[Fit]) -> Fit:
+    """The fits of consecutive batches of stations (no Jacobians) as one."""
+    if len(fits) == 1:
+        return fits[0]
+
+    def cat(parts: list[Any], names: tuple[str, ...]) -> list[np.ndarray]:
+        return [np.concatenate([getattr(p, n) for p in parts]) for n in names]
+
+    fields = ("center", "theta", "shape", "rms", "inliers")
+    stations = Keystones(*cat([f.stations for f in fits], fields))
+    sd, grad, feature, along = cat([f.dist for f in fits], ("sd", "grad", "feature", "along"))
+    q = np.concatenate([f.q for f in fits])
+    return Fit(stations, q, Distance(sd, grad, None, feature, along))
 
 
 @dataclass
@@ -419,8 +450,7 @@ def face_positions(
     regression's slope.
     """
     n_sec = len(shape)
-    mid = inlier & (dist.feature < 4) & (dist.along > 0.1) & (dist.along < 0.9)
-    mid = np.flatnonzero(mid)
+    mid = np.flatnonzero(inlier & (dist.feature < 4) & (dist.along > 0.1) & (dist.along < 0.9))
     feature = np.take(dist.feature, mid)
     key = np.take(sec, mid) * 4 + feature
     u = np.where(feature % 2 == 0, np.take(q[:, 1], mid), np.take(q[:, 0], mid))  # along the face

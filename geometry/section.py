@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from geometry import rows
+from geometry.halves import Half, in_halves
 
 
 def _rr_parts(a: np.ndarray, hw: float, hh: float, r: float):
@@ -76,13 +77,25 @@ def fit_poses(
     theta0: np.ndarray,
     iterations: int = 7,
     clips_mm: tuple[float, ...] = (0.6, 0.3, 0.15, 0.08, 0.06, 0.06, 0.06),
+    halves: bool = True,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Robust pose of the rounded rectangle in every section.
 
     uv (m, 2) mm, sec (m,) int, center0 (n_sec, 2) mm, theta0 (n_sec,) rad.
     Returns (center (n_sec, 2) mm, theta (n_sec,) rad, rms_mm (n_sec,) of the inliers,
     inliers (n_sec,) count; sections without points keep their start and get 0 inliers).
+    halves: the sections fitted as two halves on two threads (:mod:`geometry.halves`; the same
+    result).
     """
+    if halves:
+
+        def half(h: Half) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+            st = h.stations
+            return fit_poses(uv[h.points], h.sec, h.n_sec, hw, hh, r, center0[st], theta0[st],
+                             iterations, clips_mm, halves=False)  # fmt: skip
+
+        c, th, rms, n_in = (np.concatenate(x) for x in zip(*in_halves(half, sec, n_sec)))
+        return c, th, rms, n_in
     c = np.array(center0, dtype=float, copy=True)
     th = np.array(theta0, dtype=float, copy=True)
     for it in range(iterations):
