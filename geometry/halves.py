@@ -1,4 +1,4 @@
-"""A batch of independent stations fitted as two halves, on two threads (the machine's cores).
+"""A batch of independent stations (or rows) worked as two halves, on two threads (two cores).
 
 The section fits work on batches: per-station arrays (n_sec, ...) and per-point arrays (m, ...)
 whose stations sec (m,) int are sorted (each station's points one run). A fit's stations do not
@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -46,6 +46,19 @@ def in_halves(
         return [fit(Half(slice(0, n_sec), slice(0, m), sec, n_sec))]
     first = Half(slice(0, s0), slice(0, i0), sec[:i0], s0)
     second = Half(slice(s0, n_sec), slice(i0, m), sec[i0:] - s0, n_sec - s0)
+    return _both(fit, first, second)
+
+
+def in_row_halves(work: Callable[[slice], T], n_rows: int, min_rows: int = MIN_POINTS) -> list[T]:
+    """``work(rows)`` for the first and the second half of n_rows independent rows (slices),
+    the second on a thread of its own; one call for all when they are few."""
+    if n_rows < min_rows:
+        return [work(slice(0, n_rows))]
+    return _both(work, slice(0, n_rows // 2), slice(n_rows // 2, n_rows))
+
+
+def _both(work: Callable[[Any], T], first: Any, second: Any) -> list[T]:
+    """[work(first), work(second)], the second on a thread of its own."""
     with ThreadPoolExecutor(max_workers=1) as pool:
-        later = pool.submit(fit, second)
-        return [fit(first), later.result()]
+        later = pool.submit(work, second)
+        return [work(first), later.result()]

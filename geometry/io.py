@@ -19,6 +19,7 @@ import numpy as np
 
 from geometry import readers, rows
 from geometry.errors import ScanError
+from geometry.halves import in_row_halves
 from geometry.source import ScanSource, Source, as_source
 
 MESH_SUFFIXES = (".stl", ".ply", ".obj")
@@ -107,10 +108,26 @@ def surface_samples(
     rng = np.random.default_rng(seed)
     u = (np.arange(n_points) + rng.random(n_points)) * (cdf[-1] / n_points)
     fid = np.minimum(np.searchsorted(cdf, u, side="right"), len(cdf) - 1)
-    c = tri.corners(fid)
     s = np.sqrt(rng.random(n_points))
     r2 = rng.random(n_points)
     w = np.stack([1.0 - s, s * (1.0 - r2), s * r2], axis=1)  # barycentric (n, 3)
+    # each sample alone: two halves on two threads (geometry.halves)
+    parts = in_row_halves(lambda k: _lifted(tri, fid[k], w[k], ids, corner_n, normals), n_points)
+    return np.concatenate(parts)
+
+
+def _lifted(
+    tri: readers.Triangles,
+    fid: np.ndarray,
+    w: np.ndarray,
+    ids: np.ndarray,
+    corner_n: np.ndarray,
+    normals: np.ndarray,
+) -> np.ndarray:
+    """The samples (k, 3) mm at barycentric w (k, 3) in the faces fid (k,) int, sorted, lifted
+    toward the corners' normals (:func:`surface_samples`; ids, corner_n, normals as
+    :func:`_corner_normals` gives them)."""
+    c = tri.corners(fid)
     p = np.einsum("nk,nkj->nj", w, c)
     n = np.take(corner_n, rows.take(ids, fid), axis=0)  # (n, 3, 3): the corners' normals
     # Phong: the mean of the point's projections onto the corners' tangent planes; only on
