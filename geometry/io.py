@@ -223,8 +223,8 @@ def voxel_downsample(points: np.ndarray, voxel_mm: float) -> tuple[np.ndarray, n
     points: (n, 3) mm. Returns (centroids (m, 3) mm, label (n,) int index of each point's voxel).
     """
     keys = np.floor(points / voxel_mm).astype(np.int64)
-    keys -= keys.min(axis=0)
-    span = keys.max(axis=0) + 1
+    keys -= rows.column_min(keys)
+    span = rows.column_max(keys) + 1
     flat = (keys[:, 0] * span[1] + keys[:, 1]) * span[2] + keys[:, 2]
     _, label, counts = np.unique(flat, return_inverse=True, return_counts=True)
     cent = np.stack([np.bincount(label, weights=points[:, k]) for k in range(3)], axis=1)
@@ -234,14 +234,15 @@ def voxel_downsample(points: np.ndarray, voxel_mm: float) -> tuple[np.ndarray, n
 def check_points(points: np.ndarray, name: str = "scan") -> np.ndarray:
     """Finite, enough, millimetre-sized samples -> the finite ones; else ScanError."""
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    pts = pts[np.isfinite(pts).all(axis=1)]
+    finite = rows.finite(pts)
+    pts = pts if finite.all() else rows.select(pts, finite)
     if len(pts) == 0:
         raise ScanError(f"{name}: no points or vertices in the file")
     if len(pts) < MIN_POINTS:
         raise ScanError(
             f"{name}: only {len(pts)} surface points; a hairpin scan has many thousands"
         )
-    extent = np.ptp(pts, axis=0)
+    extent = rows.column_max(pts) - rows.column_min(pts)
     diag = float(np.linalg.norm(extent))
     if diag < 1e-6:
         raise ScanError(f"{name}: all {len(pts)} points coincide; this is no scan")
