@@ -173,8 +173,8 @@ def _edge_table(
     shape: np.ndarray, r: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Per station and edge (row 4 station + edge; edge k runs from corner k - 1 to corner k)
-    of shapes (n, 4): (its end, inner corner k (4 n, 2) mm, its start (4 n, 2) mm, the vector
-    from start to end (4 n, 2) mm, its length (4 n,) mm, at least 1e-12)."""
+    of shapes (n, 4): (its end, inner corner k (4 n, 2) mm; its start, corner k - 1 (4 n, 2)
+    mm; the vector from start to end (4 n, 2) mm; its length (4 n,) mm, at least 1e-12)."""
     verts = inner_vertices(shape, r)
     starts = np.roll(verts, 1, axis=1).reshape(-1, 2)
     edges = verts.reshape(-1, 2) - starts
