@@ -220,7 +220,7 @@ def box_poses(
 
     def extents(ang: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """ang (k, n_groups) -> max/min of a and b per angle and group, each (k, n_groups)."""
-        ca, sa = np.cos(ang)[:, ss_g], np.sin(ang)[:, ss_g]
+        ca, sa = np.take(np.cos(ang), ss_g, axis=1), np.take(np.sin(ang), ss_g, axis=1)
         a = ca * u + sa * v
         b = -sa * u + ca * v
         return (
