@@ -17,8 +17,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from geometry import readers
+from geometry import readers, rows
 from geometry.errors import ScanError
+from geometry.halves import in_row_halves
 from geometry.source import ScanSource, Source, as_source
 
 MESH_SUFFIXES = (".stl", ".ply", ".obj")
@@ -71,7 +72,7 @@ def _corner_normals(tri: readers.Triangles) -> tuple[np.ndarray, np.ndarray, np.
     for k in range(3):  # each corner adds its face's normal to its vertex
         for j in range(3):
             corner_n[:, j] += np.bincount(ids[:, k], weights=normals[:, j], minlength=n_v)
-    corner_n /= np.maximum(np.linalg.norm(corner_n, axis=1, keepdims=True), 1e-30)
+    corner_n /= np.maximum(rows.norm(corner_n), 1e-30)[:, None]
     return ids, corner_n, normals
 
 
@@ -83,9 +84,10 @@ def face_weights(ids: np.ndarray, corner_n: np.ndarray, normals: np.ndarray) -> 
     weights = np.empty(len(ids))
     for i in range(0, len(ids), _AREA_CHUNK):
         f = ids[i : i + _AREA_CHUNK]
-        mean_n = corner_n[f[:, 0]] + corner_n[f[:, 1]] + corner_n[f[:, 2]]
-        mean_n /= np.maximum(np.linalg.norm(mean_n, axis=1, keepdims=True), 1e-30)
-        weights[i : i + len(f)] = np.sum(normals[i : i + len(f)] * mean_n, axis=1)
+        mean_n = rows.take(corner_n, f[:, 0]) + rows.take(corner_n, f[:, 1])
+        mean_n += rows.take(corner_n, f[:, 2])
+        mean_n /= np.maximum(rows.norm(mean_n), 1e-30)[:, None]
+        weights[i : i + len(f)] = rows.dot(normals[i : i + len(f)], mean_n)
     return 0.5 * np.maximum(weights, 0.0)
 
 
@@ -106,21 +108,39 @@ def surface_samples(
     rng = np.random.default_rng(seed)
     u = (np.arange(n_points) + rng.random(n_points)) * (cdf[-1] / n_points)
     fid = np.minimum(np.searchsorted(cdf, u, side="right"), len(cdf) - 1)
-    c = tri.corners(fid)
     s = np.sqrt(rng.random(n_points))
     r2 = rng.random(n_points)
     w = np.stack([1.0 - s, s * (1.0 - r2), s * r2], axis=1)  # barycentric (n, 3)
+    # each sample alone: two halves on two threads (geometry.halves)
+    parts = in_row_halves(lambda k: _lifted(tri, fid[k], w[k], ids, corner_n, normals), n_points)
+    return np.concatenate(parts)
+
+
+def _lifted(
+    tri: readers.Triangles,
+    fid: np.ndarray,
+    w: np.ndarray,
+    ids: np.ndarray,
+    corner_n: np.ndarray,
+    normals: np.ndarray,
+) -> np.ndarray:
+    """The samples (k, 3) mm at barycentric w (k, 3) in the faces fid (k,) int, sorted, lifted
+    toward the corners' normals (:func:`surface_samples`; ids, corner_n, normals as
+    :func:`_corner_normals` gives them)."""
+    c = tri.corners(fid)
     p = np.einsum("nk,nkj->nj", w, c)
-    n = corner_n[ids[fid]]  # (n, 3, 3): the corners' normals
+    n = np.take(corner_n, rows.take(ids, fid), axis=0)  # (n, 3, 3): the corners' normals
     # Phong: the mean of the point's projections onto the corners' tangent planes; only on
     # small faces off no crease (a long sliver lies on a flat, and a normal averaged across a
     # crease or an end face's edge says nothing of the surface inside the face)
-    face_n = normals[fid] / np.maximum(np.linalg.norm(normals[fid], axis=1, keepdims=True), 1e-30)
-    edge = np.max(np.linalg.norm(c - np.roll(c, 1, axis=1), axis=2), axis=1)
+    face_n = rows.take(normals, fid)
+    face_n = face_n / np.maximum(rows.norm(face_n), 1e-30)[:, None]
+    edge = np.maximum.reduce([rows.norm(c[:, k] - c[:, k - 1]) for k in range(3)])
     smooth = (np.einsum("nkj,nj->nk", n, face_n).min(axis=1) > PHONG_CREASE) & (
         edge < PHONG_EDGE_MM
     )
-    lift = np.einsum("nk,nkj->nj", w, -np.sum((p[:, None] - c) * n, axis=2)[..., None] * n)
+    off = -np.stack([rows.dot(p - c[:, k], n[:, k]) for k in range(3)], 1)
+    lift = np.einsum("nk,nkj->nj", w, off[..., None] * n)
     return p + PHONG * lift * smooth[:, None]
 
 
@@ -203,8 +223,8 @@ def voxel_downsample(points: np.ndarray, voxel_mm: float) -> tuple[np.ndarray, n
     points: (n, 3) mm. Returns (centroids (m, 3) mm, label (n,) int index of each point's voxel).
     """
     keys = np.floor(points / voxel_mm).astype(np.int64)
-    keys -= keys.min(axis=0)
-    span = keys.max(axis=0) + 1
+    keys -= rows.column_min(keys)
+    span = rows.column_max(keys) + 1
     flat = (keys[:, 0] * span[1] + keys[:, 1]) * span[2] + keys[:, 2]
     _, label, counts = np.unique(flat, return_inverse=True, return_counts=True)
     cent = np.stack([np.bincount(label, weights=points[:, k]) for k in range(3)], axis=1)
@@ -214,14 +234,15 @@ def voxel_downsample(points: np.ndarray, voxel_mm: float) -> tuple[np.ndarray, n
 def check_points(points: np.ndarray, name: str = "scan") -> np.ndarray:
     """Finite, enough, millimetre-sized samples -> the finite ones; else ScanError."""
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    pts = pts[np.isfinite(pts).all(axis=1)]
+    finite = rows.finite(pts)
+    pts = pts if finite.all() else rows.select(pts, finite)
     if len(pts) == 0:
         raise ScanError(f"{name}: no points or vertices in the file")
     if len(pts) < MIN_POINTS:
         raise ScanError(
             f"{name}: only {len(pts)} surface points; a hairpin scan has many thousands"
         )
-    extent = np.ptp(pts, axis=0)
+    extent = rows.column_max(pts) - rows.column_min(pts)
     diag = float(np.linalg.norm(extent))
     if diag < 1e-6:
         raise ScanError(f"{name}: all {len(pts)} points coincide; this is no scan")

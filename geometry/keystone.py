@@ -25,8 +25,12 @@ still places its mid-width right. :func:`coverage` says how much of each contour
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+
+from geometry import rows
+from geometry.halves import Half, in_halves
 
 #: the prior, as standard deviations (mm for the sizes, 1 for the tapers): a common offset of
 #: both half sizes, each half size alone, each taper; NOISE_MM scales it against the data
@@ -69,11 +73,11 @@ def _edges(shape: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return a, b, c
 
 
-def inner_vertices(shape: np.ndarray, r: float) -> np.ndarray:
-    """Corner circles' centres (k, 4, 2) mm of shapes (k, 4): the inner lines (moved in by r)
-    meet there; corner 0 top right, 1 top left, 2 bottom left, 3 bottom right."""
+def inner_vertices(shape: np.ndarray, r: float | np.ndarray) -> np.ndarray:
+    """Corner circles' centres (k, 4, 2) mm of shapes (k, 4): the inner lines (moved in by r,
+    mm, one or (k,)) meet there; corner 0 top right, 1 top left, 2 bottom left, 3 bottom right."""
     a, b, c = _edges(shape)
-    c = c - r
+    c = c - np.reshape(r, (-1, 1))
     out = np.empty((len(shape), 4, 2))
     for k, (i, j) in enumerate(_CORNERS):
         det = a[:, i] * b[:, j] - a[:, j] * b[:, i]
@@ -83,19 +87,17 @@ def inner_vertices(shape: np.ndarray, r: float) -> np.ndarray:
 
 
 def _vertex_jacobian(shape: np.ndarray, r: float) -> np.ndarray:
-    """d(inner vertices)/d(shape, r): (k, 4 corners, 2, 5) by central differences."""
-    out = np.empty((len(shape), 4, 2, 5))
-    for p in range(5):
-        step = 1e-6
-        lo, hi = shape.copy(), shape.copy()
-        r_lo, r_hi = r, r
-        if p < 4:
-            lo[:, p] -= step
-            hi[:, p] += step
-        else:
-            r_lo, r_hi = r - step, r + step
-        out[..., p] = (inner_vertices(hi, r_hi) - inner_vertices(lo, r_lo)) / (2 * step)
-    return out
+    """d(inner vertices)/d(shape, r): (k, 4 corners, 2, 5) by central differences (the ten
+    shifted shapes in one batch: rows 2 p k.. the lower, (2 p + 1) k.. the upper of p)."""
+    step, k = 1e-6, len(shape)
+    shifted = np.tile(shape, (10, 1))
+    radius = np.full(10 * k, float(r))
+    for p in range(4):
+        shifted[2 * p * k : (2 * p + 1) * k, p] -= step
+        shifted[(2 * p + 1) * k : (2 * p + 2) * k, p] += step
+    radius[8 * k : 9 * k], radius[9 * k :] = r - step, r + step
+    v = inner_vertices(shifted, radius).reshape(5, 2, k, 4, 2)
+    return np.moveaxis((v[:, 1] - v[:, 0]) / (2 * step), 0, -1)
 
 
 @dataclass
@@ -127,7 +129,7 @@ def keystone_distance(
     its vertex where the foot falls beyond the edge's ends, minus r. The two flanks (and the two
     flats) mirror each other, so the nearer of each pair is found from |x| (|y|).
     """
-    hw, hh, tx, ty = (shape[sec, i] for i in range(4))
+    hw, hh, tx, ty = np.take(np.ascontiguousarray(shape.T), sec, axis=1)
     x, y = q[:, 0], q[:, 1]
     ny, nx = np.sqrt(1.0 + ty * ty), np.sqrt(1.0 + tx * tx)
     sx, sy = np.where(x >= 0.0, 1.0, -1.0), np.where(y >= 0.0, 1.0, -1.0)
@@ -135,31 +137,29 @@ def keystone_distance(
     f_flat = (tx * x + np.abs(y) - hh) / nx
     flank = f_flank >= f_flat
     fe = np.where(flank, f_flank, f_flat)  # signed distance to the nearest side's line
-    edge = np.where(flank, np.where(sx > 0, 0, 2), np.where(sy > 0, 1, 3))
-    n_edge = np.where(flank[:, None], np.stack([sx, ty], 1) / ny[:, None],
-                      np.stack([tx, sy], 1) / nx[:, None])  # fmt: skip
-    verts = inner_vertices(shape, r).reshape(-1, 2)
-    v_start = verts[4 * sec + (edge + 3) % 4]  # edge k runs from corner k - 1 to corner k
-    t = verts[4 * sec + edge] - v_start
-    length = np.maximum(np.hypot(t[:, 0], t[:, 1]), 1e-12)
+    edge = np.where(flank, 1.0 - sx, 2.0 - sy).astype(np.intp)  # 0 right, 1 top, 2 left, 3 bottom
+    n_edge = np.stack([np.where(flank, sx / ny, tx / nx), np.where(flank, ty / ny, sy / nx)], 1)
+    verts, starts, edges, lengths = _edge_table(shape, r)
+    key = 4 * sec + edge  # edge k runs from corner k - 1 to corner k
+    v_start, t, length = rows.take(starts, key), rows.take(edges, key), np.take(lengths, key)
     tau = ((q[:, 0] - v_start[:, 0]) * t[:, 0] + (q[:, 1] - v_start[:, 1]) * t[:, 1]) / length
     before, beyond = tau < 0.0, tau > length
     corner = np.where(before, (edge + 3) % 4, edge)
     in_corner = before | beyond
-    d = q - verts[4 * sec + corner]
+    d = q - rows.take(verts, 4 * sec + corner)
     dn = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-12)
     grad = np.where(in_corner[:, None], d / dn[:, None], n_edge)
     sd = np.where(in_corner, dn - r, fe)
     jac = None
     if jacobian:
-        jac = np.zeros((len(q), 5))
+        jac = np.zeros((5, len(q))).T  # (columns contiguous: the fit takes them as rows)
         jac[:, 0] = np.where(flank, -1.0 / ny, 0.0)
         jac[:, 1] = np.where(flank, 0.0, -1.0 / nx)
         jac[:, 2] = np.where(flank, 0.0, x / nx - fe * tx / (nx * nx))
         jac[:, 3] = np.where(flank, y / ny - fe * ty / (ny * ny), 0.0)
         ic = np.flatnonzero(in_corner)
         if len(ic):  # -grad . d(vertex) / d(shape, r), and -1 for r itself
-            dv = _vertex_jacobian(shape, r).reshape(-1, 2, 5)[4 * sec[ic] + corner[ic]]
+            dv = rows.take(_vertex_jacobian(shape, r).reshape(-1, 2, 5), 4 * sec[ic] + corner[ic])
             jac[ic] = -np.einsum("kj,kjp->kp", grad[ic], dv)
             jac[ic, 4] -= 1.0
     if not positions:  # a Gauss-Newton step needs none
@@ -167,6 +167,18 @@ def keystone_distance(
     along = np.where(in_corner, _corner_along(grad, n_edge, before), tau / length)
     feature = np.where(in_corner, 4 + corner, edge)
     return Distance(sd, grad, jac, feature, np.clip(along, 0.0, 1.0))
+
+
+def _edge_table(
+    shape: np.ndarray, r: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per station and edge (row 4 station + edge; edge k runs from corner k - 1 to corner k)
+    of shapes (n, 4): (its end, inner corner k (4 n, 2) mm; its start, corner k - 1 (4 n, 2)
+    mm; the vector from start to end (4 n, 2) mm; its length (4 n,) mm, at least 1e-12)."""
+    verts = inner_vertices(shape, r)
+    starts = np.roll(verts, 1, axis=1).reshape(-1, 2)
+    edges = verts.reshape(-1, 2) - starts
+    return verts.reshape(-1, 2), starts, edges, np.maximum(np.hypot(*edges.T), 1e-12)
 
 
 def _corner_along(grad: np.ndarray, n_edge: np.ndarray, before: np.ndarray) -> np.ndarray:
@@ -185,7 +197,7 @@ def frame_points(
     """Points uv (m, 2) mm in their sections' planes -> (q (m, 2) mm in the stations' frames,
     cos (m,), sin (m,) of their theta)."""
     cs, sn = np.cos(theta)[sec], np.sin(theta)[sec]
-    d = uv - center[sec]
+    d = uv - rows.take(center, sec)
     return np.stack([cs * d[:, 0] + sn * d[:, 1], -sn * d[:, 0] + cs * d[:, 1]], axis=1), cs, sn
 
 
@@ -266,6 +278,7 @@ def fit_keystones(
     reference: np.ndarray,
     tapers_sd: np.ndarray,
     clips_mm: tuple[float, ...] = (0.3, 0.15, 0.08, 0.06),
+    halves: bool = True,
 ) -> Fit:
     """Robust pose and shape of every station's keystone.
 
@@ -273,8 +286,21 @@ def fit_keystones(
     radius mm; start: poses and shapes to start from (n_sec rows); reference (n_sec, 4) or
     (4,): the prior's mean shape. One Gauss-Newton step per clip (mm) of the Tukey weights; the
     rms and inliers are scored with the last clip. A station with fewer than 6 inliers keeps its
-    start. Returns :class:`Fit`.
+    start. Returns :class:`Fit`. halves: the stations fitted as two halves on two threads
+    (:mod:`geometry.halves`; the same result).
     """
+    if halves:
+        ref = np.broadcast_to(np.asarray(reference, dtype=float), (n_sec, 4))
+
+        def half(h: Half) -> Fit:
+            st = h.stations
+            part = Keystones(
+                start.center[st], start.theta[st], start.shape[st], np.zeros(0), np.zeros(0)
+            )
+            return fit_keystones(uv[h.points], h.sec, h.n_sec, r, part, ref[st], tapers_sd[st],
+                                 clips_mm, halves=False)  # fmt: skip
+
+        return _joined(in_halves(half, sec, n_sec))
     c = np.array(start.center, dtype=float, copy=True)
     th = np.array(start.theta, dtype=float, copy=True)
     s = np.array(start.shape, dtype=float, copy=True)
@@ -315,6 +341,21 @@ def fit_keystones(
     return Fit(Keystones(c, th, s, rms, n_in.astype(int)), q, dist)
 
 
+def _joined(fits: list[Fit]) -> Fit:
+    """The fits of consecutive batches of stations (no Jacobians) as one."""
+    if len(fits) == 1:
+        return fits[0]
+
+    def cat(parts: list[Any], names: tuple[str, ...]) -> list[np.ndarray]:
+        return [np.concatenate([getattr(p, n) for p in parts]) for n in names]
+
+    fields = ("center", "theta", "shape", "rms", "inliers")
+    stations = Keystones(*cat([f.stations for f in fits], fields))
+    sd, grad, feature, along = cat([f.dist for f in fits], ("sd", "grad", "feature", "along"))
+    q = np.concatenate([f.q for f in fits])
+    return Fit(stations, q, Distance(sd, grad, None, feature, along))
+
+
 @dataclass
 class Coverage:
     """What of each station's contour was seen: fraction (n_sec,) of the contour (length bins)
@@ -338,13 +379,16 @@ def coverage(
     pieces[:, 0::2], pieces[:, 1::2] = flats, 0.5 * np.pi * r
     start = np.cumsum(pieces, axis=1) - pieces
     piece = np.where(feat < 4, 2 * feat, 2 * (feat - 4) + 1)
-    position = (start[s, piece] + along * pieces[s, piece]) / pieces[s].sum(axis=1)
+    at = s * 8 + piece
+    position = (np.take(start, at) + along * np.take(pieces, at)) / np.take(pieces.sum(axis=1), s)
     bins = np.minimum((position * COVERAGE_BINS).astype(int), COVERAGE_BINS - 1)
-    seen = np.bincount(np.unique(s * COVERAGE_BINS + bins) // COVERAGE_BINS, minlength=n_sec)
+    held = np.bincount(s * COVERAGE_BINS + bins, minlength=n_sec * COVERAGE_BINS) > 0
+    seen = held.reshape(n_sec, COVERAGE_BINS).sum(axis=1)
     flat = feat < 4
     sbin = np.minimum((along[flat] * SIDE_BINS).astype(int), SIDE_BINS - 1)
     skey = (s[flat] * 4 + feat[flat]) * SIDE_BINS + sbin
-    side_seen = np.bincount(np.unique(skey) // SIDE_BINS, minlength=4 * n_sec).reshape(n_sec, 4)
+    held = np.bincount(skey, minlength=4 * n_sec * SIDE_BINS) > 0
+    side_seen = held.reshape(n_sec, 4, SIDE_BINS).sum(axis=2)
     return Coverage(seen / COVERAGE_BINS, side_seen >= SIDE_SEEN * SIDE_BINS)
 
 
@@ -406,10 +450,11 @@ def face_positions(
     regression's slope.
     """
     n_sec = len(shape)
-    mid = inlier & (dist.feature < 4) & (dist.along > 0.1) & (dist.along < 0.9)
-    key = sec[mid] * 4 + dist.feature[mid]
-    u = np.where(dist.feature[mid] % 2 == 0, q[mid, 1], q[mid, 0])  # along the face
-    res = dist.sd[mid]
+    mid = np.flatnonzero(inlier & (dist.feature < 4) & (dist.along > 0.1) & (dist.along < 0.9))
+    feature = np.take(dist.feature, mid)
+    key = np.take(sec, mid) * 4 + feature
+    u = np.where(feature % 2 == 0, np.take(q[:, 1], mid), np.take(q[:, 0], mid))  # along the face
+    res = np.take(dist.sd, mid)
     n, su, suu, sr, sur = (
         np.bincount(key, weights=w, minlength=4 * n_sec).reshape(n_sec, 4)
         for w in (np.ones_like(u), u, u * u, res, u * res)

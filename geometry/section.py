@@ -14,6 +14,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from geometry import rows
+from geometry.halves import Half, in_halves
+
 
 def _rr_parts(a: np.ndarray, hw: float, hh: float, r: float):
     """Pieces of the rounded-rectangle distance for |q| = a (m, 2) mm: offsets dx, dy from the
@@ -45,7 +48,7 @@ def _frame_parts(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`to_section_frame` and the rotation it applied per point: (q (m, 2), cos (m,), sin (m,))."""
     cs, sn = np.cos(theta)[sec], np.sin(theta)[sec]
-    d = uv - center[sec]
+    d = uv - rows.take(center, sec)
     q = np.stack([cs * d[:, 0] + sn * d[:, 1], -sn * d[:, 0] + cs * d[:, 1]], axis=1)
     return q, cs, sn
 
@@ -74,13 +77,25 @@ def fit_poses(
     theta0: np.ndarray,
     iterations: int = 7,
     clips_mm: tuple[float, ...] = (0.6, 0.3, 0.15, 0.08, 0.06, 0.06, 0.06),
+    halves: bool = True,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Robust pose of the rounded rectangle in every section.
 
     uv (m, 2) mm, sec (m,) int, center0 (n_sec, 2) mm, theta0 (n_sec,) rad.
     Returns (center (n_sec, 2) mm, theta (n_sec,) rad, rms_mm (n_sec,) of the inliers,
     inliers (n_sec,) count; sections without points keep their start and get 0 inliers).
+    halves: the sections fitted as two halves on two threads (:mod:`geometry.halves`; the same
+    result).
     """
+    if halves:
+
+        def half(h: Half) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+            st = h.stations
+            return fit_poses(uv[h.points], h.sec, h.n_sec, hw, hh, r, center0[st], theta0[st],
+                             iterations, clips_mm, halves=False)  # fmt: skip
+
+        c, th, rms, n_in = (np.concatenate(x) for x in zip(*in_halves(half, sec, n_sec)))
+        return c, th, rms, n_in
     c = np.array(center0, dtype=float, copy=True)
     th = np.array(theta0, dtype=float, copy=True)
     for it in range(iterations):
@@ -205,7 +220,7 @@ def box_poses(
 
     def extents(ang: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """ang (k, n_groups) -> max/min of a and b per angle and group, each (k, n_groups)."""
-        ca, sa = np.cos(ang)[:, ss_g], np.sin(ang)[:, ss_g]
+        ca, sa = np.take(np.cos(ang), ss_g, axis=1), np.take(np.sin(ang), ss_g, axis=1)
         a = ca * u + sa * v
         b = -sa * u + ca * v
         return (
