@@ -63,7 +63,7 @@ def score_realistic(case: str, cloud: bool, seed: int) -> dict:
     from plant_fmu.scanning import scan_result
 
     els, wire = accuracy.CASES[case]
-    result, deformation = scan_result(els, wire, seed=seed, point_cloud=cloud)
+    result, deformation = scan_result(els, wire, seed=seed, name="realistic", point_cloud=cloud)
     return score_scan(result, deformation, els, wire, cloud)
 
 

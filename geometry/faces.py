@@ -24,10 +24,14 @@ def by_faces(
     tapers_sd: np.ndarray,
     reference: tuple[float, float, float],
     c: Cuts,
+    corners: np.ndarray | None = None,
+    flats_untapered: np.ndarray | None = None,
 ) -> tuple[np.ndarray, Distance, np.ndarray]:
     """Turn each station's frame along the faces its bend does not taper, then move its
     center to where its faces place it (:func:`_face_turn`, :func:`_face_centers`; fit changed
-    in place; reference: the straights' section (hw, hh, r) mm). Only faces seen along at least
+    in place; reference: the straights' section (hw, hh, r) mm; corners (n, 4) bool: the edge
+    arcs seen, :class:`geometry.keystone.Coverage`; flats_untapered (n,) bool: the bend turns
+    about the width axis, None: the pair with the smaller taper prior). Only faces seen along at least
     half of them count (sides (n, 4): a rim of a hole is no face). Returns the points q (m, 2)
     mm in the new frames, their distances to the keystones (the untapered pair's taper now 0)
     and faces (n, 2) seen per pair."""
@@ -35,24 +39,63 @@ def by_faces(
     at, seen, tilt = face_positions(dist, c.sec, fit.shape, np.abs(dist.sd) < 0.06, q)
     # (in a straight the model is the wire's: all its points set the frame, a twist included)
     bent = tapers_sd.max(axis=1) > 0.05
-    turn = _face_turn(tilt, seen & sides, fit.shape, tapers_sd)
+    if flats_untapered is None:  # the pair whose taper prior is the smaller
+        flats_untapered = tapers_sd[:, 0] <= tapers_sd[:, 1]
+    turn = _face_turn(tilt, seen & sides, fit.shape, flats_untapered)
     fit.theta = fit.theta + turn
     ct, st = np.cos(turn)[c.sec], np.sin(turn)[c.sec]
     q = np.stack([ct * q[:, 0] + st * q[:, 1], -st * q[:, 0] + ct * q[:, 1]], axis=1)
-    flats_untapered = tapers_sd[:, 0] <= tapers_sd[:, 1]
     fit.shape[:, 2] = np.where(flats_untapered, 0.0, fit.shape[:, 2])
     fit.shape[:, 3] = np.where(flats_untapered, fit.shape[:, 3], 0.0)
     dist = keystone_distance(q, fit.shape, c.sec, r, jacobian=False)
     # only the pair a bend tapers leans: its faces' positions come from their own regression
     leaning = np.stack([flats_untapered, ~flats_untapered], 1) & bent[:, None]
     at, seen, tilt = face_positions(dist, c.sec, fit.shape, np.abs(dist.sd) < 0.06, q, leaning)
-    offset, half, faces = _face_centers(at, seen & sides, tilt, fit.shape, reference, c, bent)
+    # an unseen flank of a w bend (flanks in its plane) stands where the keystone puts it when
+    # an edge arc of it was seen (half of the arc or more): the arcs at the ends of the long
+    # flats bound the flanks (the bend thins its section in its plane, which the other flank
+    # alone cannot show); an h bend's tapered flanks have arcs no model's circles, and the
+    # flanks' short flats bound no flat as well
+    bounded = np.zeros_like(sides)
+    if corners is not None:  # corner k joins face k and face k + 1
+        bounded[:, 0] = corners[:, 3] | corners[:, 0]
+        bounded[:, 2] = corners[:, 1] | corners[:, 2]
+    # (a face with a point of its own places itself)
+    on_face = (np.abs(dist.sd) < 0.06) & (dist.feature < 4)
+    key = c.sec[on_face] * 4 + dist.feature[on_face]
+    unseen = np.bincount(key, minlength=4 * len(sides)).reshape(-1, 4) == 0
+    bounded &= unseen & (bent & ~flats_untapered)[:, None]
+    at = _within_thinning(at, seen & sides, bounded, reference[0])
+    offset, half, faces = _face_centers(
+        at, (seen & sides) | bounded, tilt, fit.shape, reference, c, bent
+    )
     cs, sn = np.cos(fit.theta), np.sin(fit.theta)
     fit.center = fit.center + np.stack(
         [cs * offset[:, 0] - sn * offset[:, 1], sn * offset[:, 0] + cs * offset[:, 1]], axis=1
     )
     fit.shape[:, :2] = np.where(faces > 0, half, fit.shape[:, :2])
     return q - offset[c.sec], dist, faces
+
+
+#: how much narrower (wider) than the straights a bend may leave its width, mm
+THINNING_MM = (0.1, 0.02)
+
+
+def _within_thinning(
+    at: np.ndarray, seen: np.ndarray, bounded: np.ndarray, hw: float
+) -> np.ndarray:
+    """Face positions at (n, 4) mm (:func:`geometry.keystone.face_positions`) with the flanks
+    bounded (n, 4) bool by the model's arcs alone kept within THINNING_MM of the straights'
+    width 2 hw mm from the flank seen (seen (n, 4) bool): the arcs of a tight bend are no
+    model's circles, and a bend changes its width by a few hundredths of a mm."""
+    out = at.copy()
+    for k, other in ((0, 2), (2, 0)):
+        sign = 1.0 if k == 0 else -1.0  # face 0 lies at +x, face 2 at -x
+        width = sign * (at[:, k] - at[:, other])
+        kept = np.clip(width, 2 * hw - THINNING_MM[0], 2 * hw + THINNING_MM[1])
+        use = bounded[:, k] & seen[:, other]
+        out[:, k] = np.where(use, at[:, other] + sign * kept, at[:, k])
+    return out
 
 
 def _face_centers(
@@ -71,20 +114,25 @@ def _face_centers(
     Both faces of a pair seen: the midpoint between them in a bend (bent (n,) bool), the model's
     center in a straight (there the model is the wire's, and all its points place it). One:
     that face moved in by the half
-    size, which is the reference's plus the offset the other pair shows where it is seen whole
-    (a coating stripped or thicker goes all round; a running median over WINDOW_MM of
-    stations), or the reference's alone. None: 0 (the model's center). A face is taken where it
-    crosses the other pair's mid line, as the faces lean (a keystone's flanks do): two rounds."""
+    size, which is the reference's plus the offset the same pair shows where it is seen whole
+    nearby, else the other pair's in a straight (a coating stripped or thicker goes all round;
+    a running median over WINDOW_MM of stations), or the reference's alone. None: 0 (the
+    model's center). A face is taken where it crosses the other pair's mid line, as the faces
+    lean (a keystone's flanks do): two rounds."""
     ref = np.array(reference[:2])
     tx, ty = shape[:, 2], shape[:, 3]
     # each face's lean: dx/dy of the flanks, dy/dx of the flats (model taper + own tilt)
     lean = np.stack([tilt[:, 0] - ty, tilt[:, 1] - tx, ty - tilt[:, 2], tx - tilt[:, 3]], 1)
     faces = seen[:, :2].astype(int) + seen[:, 2:]
     size = 0.5 * (at[:, :2] - at[:, 2:])
-    grown = np.where(faces == 2, size - ref, np.nan)  # per axis, where it is seen whole
-    half = ref + np.nan_to_num(
-        np.stack([_running_nanmedian(grown[:, 1 - k], c.spacing_mm) for k in (0, 1)], 1)
-    )
+    # per axis, where it is seen whole: the same pair's nearby, else the other pair's in a
+    # straight (a bend changes its across side's width alone: the keystone's mean narrowing
+    # says nothing of the side in its plane)
+    grown = np.where(faces == 2, size - ref, np.nan)
+    same = np.stack([_running_nanmedian(grown[:, k], c.spacing_mm) for k in (0, 1)], 1)
+    straight = np.where(bent[:, None], np.nan, grown)
+    other = np.stack([_running_nanmedian(straight[:, 1 - k], c.spacing_mm) for k in (0, 1)], 1)
+    half = ref + np.nan_to_num(np.where(np.isfinite(same), same, other))
     offset = np.zeros((len(at), 2))
     for _ in range(2):
         for axis in (1, 0):
@@ -102,11 +150,11 @@ def _face_centers(
 
 
 def _face_turn(
-    tilt: np.ndarray, seen: np.ndarray, shape: np.ndarray, tapers_sd: np.ndarray
+    tilt: np.ndarray, seen: np.ndarray, shape: np.ndarray, flats_untapered: np.ndarray
 ) -> np.ndarray:
     """The turn (n,) rad that lays each station's frame along the faces its bend does not
-    taper (the flats in a straight or an h bend, the flanks in a w bend: tapers_sd (n, 2), the
-    smaller taper prior), from their tilts against their model lines (tilt, seen (n, 4)) and the
+    taper (the flats in a straight or an h bend, the flanks in a w bend: flats_untapered (n,)
+    bool), from their tilts against their model lines (tilt, seen (n, 4)) and the
     model's tapers (shape (n, 4)); 0 where none of them was seen. The edges' arcs of a bent wire
     are no model's, and a fit that sees one flat and one flank trades the frame's turn against
     the faces' tapers."""
@@ -115,8 +163,8 @@ def _face_turn(
     flanks = np.stack([ty - tilt[:, 0], tilt[:, 2] - ty], 1), seen[:, [0, 2]]
     turn = np.zeros(len(tilt))
     for (t, ok), use in (
-        (flats, tapers_sd[:, 0] <= tapers_sd[:, 1]),
-        (flanks, tapers_sd[:, 0] > tapers_sd[:, 1]),
+        (flats, flats_untapered),
+        (flanks, ~flats_untapered),
     ):
         n = ok.sum(axis=1)
         mean = np.where(n > 0, (t * ok).sum(axis=1) / np.maximum(n, 1), 0.0)

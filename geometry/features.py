@@ -40,6 +40,9 @@ FIT_MARGIN_MM = 0.6  # beyond the curvature-threshold edge of a bend
 MIN_LINE_MM = 1.5
 TANGENT_MARGIN_MM = 0.5  # second-round lines: from the fillets' tangent points
 FILLET_SIDE_MM = 1.5  # straight taken into a fillet fit on each side
+#: the shortest torsion inside a straight, mm: no torsion tool twists over less, while a tight
+#: bend's section frames seen from one side wobble by degrees over its first millimetre
+MIN_TORSION_MM = 3.0
 
 
 @dataclass
@@ -330,6 +333,8 @@ def _straight_elements(
             # arc -> line coordinate (exact on the straight); a torsion stays inside it
             l0 = min(max(start + (s0 - arc0), start), end)
             l1 = min(max(start + (s1 - arc0), start), end)
+            if l1 - l0 < MIN_TORSION_MM:  # a ramp mostly in a bend: its frames, no torsion
+                return [{"kind": "S", "length_mm": end - start}]
             parts: list[Straight | Torsion] = []
             if l0 - start > 0.05:
                 parts.append({"kind": "S", "length_mm": l0 - start})

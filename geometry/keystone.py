@@ -37,6 +37,7 @@ NOISE_MM = 0.01
 #: contour bins for the coverage (and per side, for the sides seen)
 COVERAGE_BINS = 32
 SIDE_BINS = 6
+CORNER_BINS = 4
 #: a side counts as seen when this share of its bins holds points
 SIDE_SEEN = 0.5
 #: the points on a face must spread this far along it (variance, mm^2) to give its own tilt
@@ -318,10 +319,22 @@ def fit_keystones(
 @dataclass
 class Coverage:
     """What of each station's contour was seen: fraction (n_sec,) of the contour (length bins)
-    holding inliers, and sides (n_sec, 4) bool: edge 0 right, 1 top, 2 left, 3 bottom seen."""
+    holding inliers, sides (n_sec, 4) bool: edge 0 right, 1 top, 2 left, 3 bottom seen, and
+    corners (n_sec, 4) bool: the arc of corner k (0 top right, 1 top left, 2 bottom left, 3
+    bottom right) seen along half of it or more."""
 
     fraction: np.ndarray
     sides: np.ndarray
+    corners: np.ndarray
+
+    def bounded(self) -> np.ndarray:
+        """(n_sec, 2) bool: whether the station's position across its width (column 0) and its
+        height (column 1) is seen: a face across that axis, or a face along it with both of its
+        ends' arcs (they bound it: the top flat's corners place the flanks)."""
+        s, k = self.sides, self.corners
+        across_w = s[:, 0] | s[:, 2] | (s[:, 1] & k[:, 0] & k[:, 1]) | (s[:, 3] & k[:, 2] & k[:, 3])
+        across_h = s[:, 1] | s[:, 3] | (s[:, 0] & k[:, 3] & k[:, 0]) | (s[:, 2] & k[:, 1] & k[:, 2])
+        return np.stack([across_w, across_h], 1)
 
 
 def coverage(
@@ -345,7 +358,15 @@ def coverage(
     sbin = np.minimum((along[flat] * SIDE_BINS).astype(int), SIDE_BINS - 1)
     skey = (s[flat] * 4 + feat[flat]) * SIDE_BINS + sbin
     side_seen = np.bincount(np.unique(skey) // SIDE_BINS, minlength=4 * n_sec).reshape(n_sec, 4)
-    return Coverage(seen / COVERAGE_BINS, side_seen >= SIDE_SEEN * SIDE_BINS)
+    arc = ~flat
+    cbin = np.minimum((along[arc] * CORNER_BINS).astype(int), CORNER_BINS - 1)
+    ckey = (s[arc] * 4 + feat[arc] - 4) * CORNER_BINS + cbin
+    arc_seen = np.bincount(np.unique(ckey) // CORNER_BINS, minlength=4 * n_sec).reshape(n_sec, 4)
+    return Coverage(
+        seen / COVERAGE_BINS,
+        side_seen >= SIDE_SEEN * SIDE_BINS,
+        arc_seen >= SIDE_SEEN * CORNER_BINS,
+    )
 
 
 def fit_edge_radius(

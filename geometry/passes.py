@@ -34,7 +34,13 @@ from geometry.keystone import (
     taper_sd,
 )
 from geometry.leg_ends import leg_end, trimmed_ends
-from geometry.section import box_poses, fit_ideal_section, fit_poses_from_boxes, to_section_frame
+from geometry.section import (
+    box_poses,
+    fit_ideal_section,
+    fit_poses_from_boxes,
+    to_section_frame,
+    toward_unseen,
+)
 
 Section = tuple[float, float, float]
 
@@ -148,6 +154,14 @@ def box_pass(c: Cuts, carry: Carry, name: str) -> Carry:
     valid, hw0, hh0 = _box_section(ext, cnt, name)
     # an oblique cut (a corner the guess cuts short) has a box far larger than the wire's
     valid &= ~((ext[:, 0] > 1.6 * 2 * hw0) | (ext[:, 1] > 1.6 * 2 * hh0))
+    if carry.nominal is not None:
+        # a section seen from one side: its box lies toward what was seen; a box short of
+        # the wire along both sides (a corner's patch, no face's strip) shows too little to
+        # place it at all (bridged instead)
+        size = (2.0 * carry.nominal[0], 2.0 * carry.nominal[1])
+        center = toward_unseen(c.uv, c.sec, center, theta, ext, size)
+        patch = (ext[:, 0] < 0.75 * size[0]) & (ext[:, 1] < 0.75 * size[1])
+        valid &= ~(patch & (ext[:, 1] > 0.25 * size[1]))
     centers = c.centers(center)
     iv = np.flatnonzero(valid)
     if len(iv) > 9:
@@ -210,7 +224,8 @@ def section_pass(
     than off_mm), the valid cuts and the legs' ends (step 9)."""
     r = s.reference[2]
     a_w = c.width_axes(s.stations.theta)
-    sd = taper_sd(c.curvature, a_w, np.cross(c.t, a_w), s.reference[:2], c.spacing_mm)
+    turning = _turning(c)
+    sd = taper_sd(turning, a_w, np.cross(c.t, a_w), s.reference[:2], c.spacing_mm)
     prior = _prior(s.reference)
     result = fit_keystones(c.uv, c.sec, c.n_sec, r, s.stations, prior, sd, s.clips_mm)
     fit, q, dist = result.stations, result.q, result.dist
@@ -220,10 +235,12 @@ def section_pass(
     reference, from_nominal = _reference(c, fit, cov, s, nominal, final, name)
     # the frame and center by the faces (mid-width between the flanks, mid-height between the
     # flats), not by the edges' arcs
-    q, dist, faces = by_faces(fit, q, dist, cov.sides, sd, s.reference, c)
+    h_bend = _h_bend(turning, c.width_axes(fit.theta), c.t, c.spacing_mm)
+    q, dist, faces = by_faces(fit, q, dist, cov.sides, sd, s.reference, c, cov.corners, h_bend)
     inlier = np.abs(dist.sd) < 0.06
-    # a station that sees no face across one of its axes cannot place its center there
-    placed = (faces > 0).all(axis=1) | (cov.fraction >= 0.7)
+    # a station that sees no face across one of its axes, nor a face along it bounded by both
+    # of its arcs, cannot place its center there
+    placed = ((faces > 0) | cov.bounded()).all(axis=1) | (cov.fraction >= 0.7)
     valid = _valid_cuts(c, fit, dist.sd, cov, r) & placed
     if valid.sum() < 10:
         raise ScanError(_few_sections_reason(cov, name))
@@ -252,6 +269,29 @@ def section_pass(
         # points well off their section's contour are no wire surface: dropped for good
         dropped=c.index[np.abs(dist.sd) > off_mm],
     )
+
+
+def _turning(c: Cuts, half_mm: float = 1.5) -> np.ndarray:
+    """The curvature vectors (n, 3) 1/mm of the cuts' course as the turning of its tangent over
+    +-half_mm: which axis a bend turns about (and so which pair of faces it tapers) is the
+    course's, not the last pass's wobbles (a tight bend seen from one side is placed station
+    by station only to a few hundredths of a mm, and its local curvature points anywhere)."""
+    h = max(int(round(half_mm / c.spacing_mm)), 1)
+    t = np.pad(c.t, ((h, h), (0, 0)), mode="edge")
+    return (t[2 * h :] - t[: -2 * h]) / (2 * h * c.spacing_mm)
+
+
+def _h_bend(
+    turning: np.ndarray, a_w: np.ndarray, t: np.ndarray, spacing_mm: float, reach_mm: float = 2.0
+) -> np.ndarray:
+    """(n,) bool: the course turns about the width axis a_w (n, 3) (an h bend, which tapers
+    the flanks and keeps the flats) rather than about the height axis, by the components of
+    turning (n, 3) 1/mm (:func:`_turning`) averaged over +-reach_mm (a station's axes wobble)."""
+    k = np.stack([np.abs(np.sum(turning * a_w, 1)), np.abs(np.sum(turning * np.cross(t, a_w), 1))])
+    half = max(int(round(reach_mm / spacing_mm)), 1)
+    kernel = np.ones(2 * half + 1) / (2 * half + 1)
+    mean = np.stack([np.convolve(np.pad(row, half, mode="edge"), kernel, "valid") for row in k])
+    return mean[1] >= mean[0]
 
 
 def _few_sections_reason(cov: Coverage, name: str) -> str:

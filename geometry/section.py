@@ -275,3 +275,34 @@ def fit_ideal_section(
     inl = np.abs(res) < clip_mm
     rms = float(np.sqrt(np.mean(res[inl] ** 2))) if inl.any() else float("inf")
     return float(hw), float(hh), float(r), rms
+
+
+def toward_unseen(
+    uv: np.ndarray,
+    sec: np.ndarray,
+    center: np.ndarray,
+    theta: np.ndarray,
+    extent: np.ndarray,
+    size_mm: tuple[float, float],
+    min_lean_mm: float = 0.1,
+) -> np.ndarray:
+    """Box centers (n_sec, 2) mm moved toward what their sections did not see.
+
+    A box (center, theta of its longer side, extent (longer, shorter) mm: :func:`box_poses`)
+    of a section seen from one side is short of the section's size (size_mm: full width,
+    height) along a side, and its center lies toward the part it saw; the points' centroid
+    (uv (m, 2) mm of sections sec (m,)) leans the same way. So along each box side that falls
+    short, the center moves by half the shortfall away from the centroid, where the centroid
+    leans by min_lean_mm or more (a contour seen whole or in scattered holes leans by less).
+    """
+    n_sec = len(center)
+    cnt = np.maximum(np.bincount(sec, minlength=n_sec), 1)
+    mean = np.stack([np.bincount(sec, weights=uv[:, k], minlength=n_sec) / cnt for k in (0, 1)], 1)
+    axes = np.stack([np.cos(theta), np.sin(theta)], 1), np.stack([-np.sin(theta), np.cos(theta)], 1)
+    out = center.copy()
+    for k, axis in enumerate(axes):
+        lean = np.sum((mean - center) * axis, axis=1)
+        short = np.maximum(size_mm[k] - extent[:, k], 0.0)
+        move = np.where(np.abs(lean) >= min_lean_mm, -np.sign(lean) * 0.5 * short, 0.0)
+        out += move[:, None] * axis
+    return out
