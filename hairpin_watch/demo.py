@@ -31,7 +31,7 @@ import numpy as np
 from hairpin_watch.demoreport import RunTruth, WireResult, plot_convergence, truth_by_run
 from hairpin_watch.errors import UserError
 from hairpin_watch.program import run_file_name
-from plant_fmu.scanning import DEFAULT_PROFILE
+from plant_fmu.scanning import DEFAULT_PROFILE, profile
 
 REPO_SAMPLES = Path(__file__).resolve().parent.parent / "samples" / "designs"
 PAPER_DESIGN = REPO_SAMPLES / "paper_3x60.json"
@@ -405,7 +405,10 @@ def run_demo(
 
     the_world = load_world(world)
     nominal = json.loads(Path(design_path).read_text(encoding="utf-8"))
-    for line in describe(the_world, {**nominal["wire"], **nominal.get("material", {})}):
+    lines = describe(the_world, {**nominal["wire"], **nominal.get("material", {})})
+    # the first line says the scanner too: the cells run the default profile
+    progress(f"{lines[0]}; scanner {DEFAULT_PROFILE} ({profile(DEFAULT_PROFILE).describe()})")
+    for line in lines[1:]:
         progress(line)
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)

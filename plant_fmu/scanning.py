@@ -19,11 +19,8 @@ from typing import Any
 from plant_fmu.bent_section import bent_section
 from plant_fmu.errors import PlantError
 
-#: the virtual cell's scanner by default: "ideal" until the geometry model reads every realistic scan
-#: (the realistic profile still loses a tight bend of the 3-D part on 2 to 3 of 20 seeds, and one
-#: scan of the realistic world's paper part reads a fourth bend; README: "The geometry model on
-#: real scans")
-DEFAULT_PROFILE = "ideal"
+#: the virtual cell's scanner by default (cell and demo say which in their first line)
+DEFAULT_PROFILE = "realistic"
 
 
 @dataclass(frozen=True)

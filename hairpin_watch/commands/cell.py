@@ -9,9 +9,10 @@ HELP = "run the virtual bending cell (FMU machine + scanner simulation) on a cel
 DESCRIPTION = """\
 The virtual cell behaves like the real one: it waits for params/next.json, bends the run's parts
 with the HairpinBender FMU, scans each part with the scanner simulation (--scanner; by default
-the ideal profile: noise 0.01 mm, holes, random pose; "realistic" adds bent sections, three views
-from above, seams and spikes) and writes the scans into inbox/ in chunks as <part>_run-<N>_<k>.stl; then
-it waits for the next program. What the machine, the wire and the scanner do is the world
+the realistic profile: bent sections, stripped ends, three views from above, seams, spikes, noise,
+holes; "ideal" is the nominal section seen from all around with noise and holes), says which in
+its first line, and writes the scans into inbox/ in chunks as <part>_run-<N>_<k>.stl; then it
+waits for the next program. What the machine, the wire and the scanner do is the world
 (--world: a name from samples/worlds or a world file; default "realistic": machine errors that
 depend on the angle and the moment, bend-order loss, die wear and warm-up, true batches off
 nominal, scatter, misloads, bad scans; "today" is the cell before issue 10, "ideal-machine" the
@@ -83,8 +84,8 @@ def add_parser(subparsers) -> None:
         "--scanner",
         choices=("realistic", "ideal"),
         default=None,
-        help="scanner profile: ideal (nominal sections seen from all around, noise, holes; the "
-        "default) or realistic (bent sections, three views from above, seams, spikes)",
+        help="scanner profile: realistic (bent sections, three views from above, seams, spikes; "
+        "the default) or ideal (nominal sections seen from all around, noise, holes)",
     )
     p.add_argument(
         "--timeout",
@@ -152,8 +153,6 @@ def run(args) -> int:
 
     with contextlib.ExitStack() as stack:
         server = stack.enter_context(_machine(args, cell_dir)) if args.opcua else None
-        if server is not None:
-            log(f"machine serving {server.url}")
         cells = []
         for i, part in enumerate(setup["parts"]):  # part type i: seed + i (its own events)
             wire = {**part["wire"], **setup["material"]}
@@ -183,6 +182,8 @@ def run(args) -> int:
                 f"{wire['width_mm']:g} x {wire['height_mm']:g} mm, world {world.name}, waiting "
                 f"for {where}"
             )
+        if server is not None:  # (after the first line, which says the scanner)
+            log(f"machine serving {server.url}")
         if len(cells) == 1:
             with cells[0] as cell:
                 done = [cell.run(args.runs, timeout_s=args.timeout)]
