@@ -24,17 +24,15 @@ def by_faces(
     tapers_sd: np.ndarray,
     reference: tuple[float, float, float],
     c: Cuts,
-    corners: np.ndarray | None = None,
     flats_untapered: np.ndarray | None = None,
 ) -> tuple[np.ndarray, Distance, np.ndarray]:
     """Turn each station's frame along the faces its bend does not taper, then move its
     center to where its faces place it (:func:`_face_turn`, :func:`_face_centers`; fit changed
-    in place; reference: the straights' section (hw, hh, r) mm; corners (n, 4) bool: the edge
-    arcs seen, :class:`geometry.keystone.Coverage`; flats_untapered (n,) bool: the bend turns
-    about the width axis, None: the pair with the smaller taper prior). Only faces seen along at least
-    half of them count (sides (n, 4): a rim of a hole is no face). Returns the points q (m, 2)
-    mm in the new frames, their distances to the keystones (the untapered pair's taper now 0)
-    and faces (n, 2) seen per pair."""
+    in place; reference: the straights' section (hw, hh, r) mm; flats_untapered (n,) bool: the
+    bend turns about the width axis, None: the pair with the smaller taper prior). Only faces
+    seen along at least half of them count (sides (n, 4): a rim of a hole is no face).
+    Returns the points q (m, 2) mm in the new frames, their distances to the keystones (the
+    untapered pair's taper now 0) and faces (n, 2) seen per pair."""
     r = reference[2]
     at, seen, tilt = face_positions(dist, c.sec, fit.shape, np.abs(dist.sd) < 0.06, q)
     # (in a straight the model is the wire's: all its points set the frame, a twist included)
@@ -51,51 +49,13 @@ def by_faces(
     # only the pair a bend tapers leans: its faces' positions come from their own regression
     leaning = np.stack([flats_untapered, ~flats_untapered], 1) & bent[:, None]
     at, seen, tilt = face_positions(dist, c.sec, fit.shape, np.abs(dist.sd) < 0.06, q, leaning)
-    # an unseen flank of a w bend (flanks in its plane) stands where the keystone puts it when
-    # an edge arc of it was seen (half of the arc or more): the arcs at the ends of the long
-    # flats bound the flanks (the bend thins its section in its plane, which the other flank
-    # alone cannot show); an h bend's tapered flanks have arcs no model's circles, and the
-    # flanks' short flats bound no flat as well
-    bounded = np.zeros_like(sides)
-    if corners is not None:  # corner k joins face k and face k + 1
-        bounded[:, 0] = corners[:, 3] | corners[:, 0]
-        bounded[:, 2] = corners[:, 1] | corners[:, 2]
-    # (a face with a point of its own places itself)
-    on_face = (np.abs(dist.sd) < 0.06) & (dist.feature < 4)
-    key = c.sec[on_face] * 4 + dist.feature[on_face]
-    unseen = np.bincount(key, minlength=4 * len(sides)).reshape(-1, 4) == 0
-    bounded &= unseen & (bent & ~flats_untapered)[:, None]
-    at = _within_thinning(at, seen & sides, bounded, reference[0])
-    offset, half, faces = _face_centers(
-        at, (seen & sides) | bounded, tilt, fit.shape, reference, c, bent
-    )
+    offset, half, faces = _face_centers(at, seen & sides, tilt, fit.shape, reference, c, bent)
     cs, sn = np.cos(fit.theta), np.sin(fit.theta)
     fit.center = fit.center + np.stack(
         [cs * offset[:, 0] - sn * offset[:, 1], sn * offset[:, 0] + cs * offset[:, 1]], axis=1
     )
     fit.shape[:, :2] = np.where(faces > 0, half, fit.shape[:, :2])
     return q - offset[c.sec], dist, faces
-
-
-#: how much narrower (wider) than the straights a bend may leave its width, mm
-THINNING_MM = (0.1, 0.02)
-
-
-def _within_thinning(
-    at: np.ndarray, seen: np.ndarray, bounded: np.ndarray, hw: float
-) -> np.ndarray:
-    """Face positions at (n, 4) mm (:func:`geometry.keystone.face_positions`) with the flanks
-    bounded (n, 4) bool by the model's arcs alone kept within THINNING_MM of the straights'
-    width 2 hw mm from the flank seen (seen (n, 4) bool): the arcs of a tight bend are no
-    model's circles, and a bend changes its width by a few hundredths of a mm."""
-    out = at.copy()
-    for k, other in ((0, 2), (2, 0)):
-        sign = 1.0 if k == 0 else -1.0  # face 0 lies at +x, face 2 at -x
-        width = sign * (at[:, k] - at[:, other])
-        kept = np.clip(width, 2 * hw - THINNING_MM[0], 2 * hw + THINNING_MM[1])
-        use = bounded[:, k] & seen[:, other]
-        out[:, k] = np.where(use, at[:, other] + sign * kept, at[:, k])
-    return out
 
 
 def _face_centers(

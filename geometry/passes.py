@@ -236,7 +236,7 @@ def section_pass(
     # the frame and center by the faces (mid-width between the flanks, mid-height between the
     # flats), not by the edges' arcs
     h_bend = _h_bend(turning, c.width_axes(fit.theta), c.t, c.spacing_mm)
-    q, dist, faces = by_faces(fit, q, dist, cov.sides, sd, s.reference, c, cov.corners, h_bend)
+    q, dist, faces = by_faces(fit, q, dist, cov.sides, sd, s.reference, c, h_bend)
     inlier = np.abs(dist.sd) < 0.06
     # a station that sees no face across one of its axes, nor a face along it bounded by both
     # of its arcs, cannot place its center there
