@@ -15,9 +15,10 @@ contour seen) and ``wire_from_nominal`` (the dimensions of the wire the scan nev
 taken from the nominal wire given as ``wire=``).
 
 Coverage contract: a cut is a section when at least MIN_SECTION_COVERAGE (30 %) of its contour
-is seen and a face across each of its axes; a bend whose stations saw less is rejected with the
-figure ("bend 2: 24 % of its section seen, 30 % needed"). A scan from one side (the face on the
-table never seen) needs the nominal wire for the dimension it never shows whole.
+is seen and, across each of its axes, a face or a face along it with both its edge arcs; a bend
+whose stations saw less is rejected with the figure ("bend 2: 24 % of its section seen, 30 %
+needed"). A scan from one side (the face on the table never seen) needs the nominal wire for the
+dimension it never shows whole.
 
 Direction: a scan does not say which end is first. The traversal starts at the end of the
 longer end leg (ties within 0.5 mm: at the end point with the smaller x, then y, then z);
