@@ -44,7 +44,7 @@ from geometry.elements import Bend, Element, bends
 from geometry.errors import ScanError
 from geometry.features import elements as extract_elements
 from geometry.passes import MIN_SECTION_COVERAGE
-from geometry.segment import regions
+from geometry.segment import MIN_BEND_DEG, Region, regions
 from geometry.source import ScanSource, as_source
 from geometry.timing import timed
 from geometry.wire import scanned_wire, wire_sizes
@@ -134,8 +134,21 @@ def _orient(cl: WireCenterline, elems_fwd: list[Element]) -> bool:
 
 
 def _elements_of(cl: WireCenterline) -> list[Element]:
-    """The design elements along the centerline's direction."""
-    return extract_elements(cl, regions(cl))[0]
+    """The design elements along the centerline's direction. A bend region whose straights
+    turn by less than MIN_BEND_DEG between them is none: a wobble of the centerline that the
+    curvature's segmentation took for one (merged into the straights around it)."""
+    regs = regions(cl)
+    elems = extract_elements(cl, regs)[0]
+    turns = [e["angle_deg"] for e in elems if e["kind"] == "B"]
+    flat = [k for k, a in enumerate(turns) if min(a % 360.0, -a % 360.0) < MIN_BEND_DEG]
+    if not flat:
+        return elems
+    bend_at = [i for i, r in enumerate(regs) if r.kind == "B"]
+    for k in reversed(flat):
+        i = bend_at[k]
+        if 0 < i < len(regs) - 1:  # S B S -> one S
+            regs[i - 1 : i + 2] = [Region("S", regs[i - 1].i0, regs[i + 1].i1)]
+    return extract_elements(cl, regs)[0]
 
 
 def analyze_points(

@@ -406,9 +406,8 @@ def run_demo(
     the_world = load_world(world)
     nominal = json.loads(Path(design_path).read_text(encoding="utf-8"))
     lines = describe(the_world, {**nominal["wire"], **nominal.get("material", {})})
-    # the first line says the scanner too: the cells run the default profile
-    progress(f"{lines[0]}; scanner {DEFAULT_PROFILE} ({profile(DEFAULT_PROFILE).describe()})")
-    for line in lines[1:]:
+    lines[0] += f"; scanner {DEFAULT_PROFILE} ({profile(DEFAULT_PROFILE).describe()})"  # cells'
+    for line in lines:
         progress(line)
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
