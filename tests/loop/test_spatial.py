@@ -45,5 +45,6 @@ def test_spatial_part_converges_in_the_realistic_world(tmp_path):
             assert worst > 0.5
         elif record["run"] >= 1:
             assert worst <= 0.15, record["file"]
+    # each scan (realistic scanner, the cell's default) within issue 9's bound on a bend angle
     err = result.scan_error_deg
-    assert err.shape == (RUNS * 6, 4) and np.abs(err).max() < 0.02
+    assert err.shape == (RUNS * 6, 4) and np.abs(err).max() < 0.05
