@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from hairpin_watch.control import LAWS, Settings
+from hairpin_watch.control import KALMAN_KEYS, LAWS, Settings
 from hairpin_watch.errors import UserError
 from hairpin_watch.r2r import Outliers
 from plant_fmu.variables import REFERENCE_MATERIAL, REFERENCE_WIRE
@@ -39,12 +39,17 @@ DEFAULTS: dict[str, dict[str, Any]] = {
     "wire": dict(REFERENCE_WIRE),
     "material": dict(REFERENCE_MATERIAL),
     "control": {
-        "law": "dewma",
+        "law": "kalman",
         "gain": 1.0,
         "level_gain": 0.5,
         "drift_gain": 0.1,
         "dead_band_deg": 0.0,
         "change_threshold": 4.0,
+        "warmup_runs": 2.0,
+        "drift_sd_deg": 0.05,
+        "warmup_sd_deg": 0.02,
+        "level_noise_deg": 0.01,
+        "drift_noise_deg": 0.002,
         "identify_batch": False,
         "repeatability_deg": 0.02,
         "outlier_sigma": 5.0,
@@ -88,12 +93,17 @@ COMMENTS: dict[str, str] = {
     "no known part is matched against every design by its elements.",
     "wire": "Nominal wire spec of the batch: copper conductor sizes; the enamel coating comes on top.",
     "material": "Nominal material: Young's modulus and the Swift flow curve K (eps0 + eps_p)^n.",
-    "control": 'Run-to-run control (see README). law: "dewma" (double EWMA: offset and drift per\n'
-    'bend), "ewma" (offset only) or "eq1" (the paper\'s eq. 1: target -= gain * deviation;\n'
-    "gain 1 is the paper's). level_gain and drift_gain weigh a run's innovation for the\n"
-    "EWMAs (the part of it within the run mean's standard error is not fed back). A\n"
-    "deviation at or below dead_band_deg counts as 0. change_threshold: the CUSUM change\n"
-    "detector's threshold in standard deviations (0: none); a change gets a full correction.\n"
+    "control": 'Run-to-run control (see README). law: "kalman" (a Kalman filter per bend of the\n'
+    'offset, a steady drift (die wear) and a fading one (warm-up)), "dewma" (double EWMA:\n'
+    'offset and drift), "ewma" (offset only) or "eq1" (the paper\'s eq. 1: target -= gain *\n'
+    "deviation; gain 1 is the paper's). level_gain and drift_gain weigh a run's innovation for\n"
+    "the EWMAs (the part of it within the run mean's standard error is not fed back). kalman:\n"
+    "warmup_runs, the fading drift's time constant in runs; drift_sd_deg and warmup_sd_deg,\n"
+    "what the steady and the fading drift per run may be before any is measured (1 sd);\n"
+    "level_noise_deg and drift_noise_deg, how far the offset and the steady drift may wander\n"
+    "per run (1 sd); it weighs each run by its mean's standard error. A deviation at or below\n"
+    "dead_band_deg counts as 0. change_threshold: the CUSUM change detector's threshold in\n"
+    "standard deviations (0: none); a change gets a full correction.\n"
     "identify_batch: estimate the batch's E and K and a machine offset through the\n"
     "metamodel when a run starts and at a change, and plan with them. Outliers: a part with a\n"
     "bend more than outlier_sigma robust spreads (1.4826 MAD over the run, at least\n"
@@ -194,6 +204,7 @@ class CellConfig:
             drift_gain=float(c["drift_gain"]),
             dead_band_deg=float(c["dead_band_deg"]),
             change_threshold=float(c["change_threshold"]),
+            **{key: float(c[key]) for key in KALMAN_KEYS},
         )
 
     @property
@@ -288,6 +299,9 @@ def _check(data: dict[str, Any], source: str) -> dict[str, dict[str, Any]]:
     if not 0.0 <= c["drift_gain"] <= 1.0:
         raise UserError(f"{source}: control.drift_gain must be in [0, 1], got {c['drift_gain']:g}")
     for key in ("dead_band_deg", "max_deviation_deg", "outlier_deg", "outlier_sigma"):
+        if c[key] < 0:
+            raise UserError(f"{source}: control.{key} must not be negative")
+    for key in KALMAN_KEYS:
         if c[key] < 0:
             raise UserError(f"{source}: control.{key} must not be negative")
     if c["change_threshold"] < 0:

@@ -19,14 +19,19 @@ inverse was exact. The laws (cell.toml ``control.law``):
             error: the part of e that is not significant is not fed back
 - ``dewma`` double EWMA (semiconductor run-to-run control's drift tracker, Holt's method): the
             level as ``ewma`` from the prediction a + D, and ``D += drift_gain * s * e``
+- ``kalman`` a Kalman filter (:mod:`hairpin_watch.kalman`) of the level, a steady drift D (die
+            wear) and a fading drift W (warm-up: W shrinks by exp(-1 / warmup_runs) a run);
+            it predicts a + D + W and weighs each run by its standard error through the
+            filter's gains (no significance weight, no 1/k start: its prior starts it)
 
-The estimates start as Holt's do: the first run measured sets a = z, the second (dewma) a = z and
-D = e; the gains then fall as 1/k (a running mean) until they reach level_gain and drift_gain.
-From the second run on a per-bend change detector (:mod:`hairpin_watch.changes`, CUSUM on
-e / sd(e)) answers a detected change with a full correction in one run: a = z, the CUSUM restarts.
-The drift is the machine's (die wear, warm-up) and a new batch does not change it, so it is kept:
-in the realistic world resetting it too doubled the deviation in the run after a batch change
-(0.06 against 0.03 deg, in the fast stand-in of the loop the law was tuned with) for nothing. A
+The EWMAs' estimates start as Holt's do: the first run measured sets a = z, the second (dewma)
+a = z and D = e; the gains then fall as 1/k (a running mean) until they reach level_gain and
+drift_gain. From the second run on a per-bend change detector (:mod:`hairpin_watch.changes`,
+CUSUM on e / sd(e)) answers a detected change with a full correction in one run: a = z, the
+CUSUM restarts. The drift is the machine's (die wear, warm-up) and a new batch does not change
+it, so it is kept (both of the kalman law's drifts): in the realistic world resetting it too
+doubled the deviation in the run after a batch change (0.06 against 0.03 deg, in the fast
+stand-in of the loop the law was tuned with) for nothing. A
 bend whose die angle would leave the metamodel's validity goes to the bound (clipped, with an
 alarm): its offset keeps being measured, so nothing winds up. Pure functions: numpy in, numpy
 out; the inverse comes in as a callable.
@@ -40,12 +45,15 @@ from typing import Any
 
 import numpy as np
 
+from hairpin_watch import kalman
 from hairpin_watch.changes import cusum_step
 from hairpin_watch.identify import Batch
 
 #: inverse(target_deg (n,)) -> (bend_deg (n,), residual_deg (n,), inside (n,) bool, reasons list)
 InverseFn = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray, list]]
-LAWS = ("eq1", "ewma", "dewma")
+LAWS = ("eq1", "ewma", "dewma", "kalman")
+#: the kalman law's parameters (Settings fields, cell.toml [control] keys)
+KALMAN_KEYS = ("warmup_runs", "drift_sd_deg", "warmup_sd_deg", "level_noise_deg", "drift_noise_deg")
 #: var(innovation) / se^2: this run's error and the prediction's, which is about twice it again
 INNOVATION_VARIANCE_FACTOR = 3.0
 
@@ -54,12 +62,19 @@ INNOVATION_VARIANCE_FACTOR = 3.0
 class Settings:
     """The control law and its parameters (cell.toml [control])."""
 
-    law: str = "dewma"
+    law: str = "kalman"
     gain: float = 1.0  # eq1's gain (1: the paper's law)
     level_gain: float = 0.5  # ewma, dewma: the level's weight
     drift_gain: float = 0.1  # dewma: the drift's weight
     dead_band_deg: float = 0.0  # |e| at or below it counts as 0
     change_threshold: float = 4.0  # CUSUM threshold h in sd of e (0: no detector)
+    # kalman (hairpin_watch.kalman): the warm-up's time constant, the drifts' priors per run,
+    # the random walks of the level and of the wear drift per run
+    warmup_runs: float = 2.0
+    drift_sd_deg: float = 0.05
+    warmup_sd_deg: float = 0.02
+    level_noise_deg: float = 0.01
+    drift_noise_deg: float = 0.002
 
     def __post_init__(self) -> None:
         if self.law not in LAWS:
@@ -81,6 +96,15 @@ class State:
     runs_measured: int = 0
     batch: Batch | None = None
     estimate: Batch | None = None
+    warmup_deg: np.ndarray | None = None  # kalman: the decaying drift per run (None: 0)
+    covariance: np.ndarray | None = None  # kalman: (n, 3, 3) of [level, drift, warm-up]
+
+    def __post_init__(self) -> None:
+        n = len(self.level_deg)
+        if self.warmup_deg is None:
+            self.warmup_deg = np.zeros(n)
+        if self.covariance is None:
+            self.covariance = np.zeros((n, 3, 3))
 
     @classmethod
     def initial(cls, n: int) -> State:
@@ -97,7 +121,21 @@ class State:
             "runs_measured": self.runs_measured,
             "batch": None if self.batch is None else self.batch.to_json(),
             "estimate": None if self.estimate is None else self.estimate.to_json(),
+            "warmup_deg": [round(float(v), 9) for v in self.warmup],
+            "covariance": kalman.pack(self.cov),
         }
+
+    @property
+    def warmup(self) -> np.ndarray:
+        """(n,) the decaying drift per run (0 but for the kalman law)."""
+        assert self.warmup_deg is not None
+        return self.warmup_deg
+
+    @property
+    def cov(self) -> np.ndarray:
+        """(n, 3, 3) the kalman law's covariance of [level, drift, warm-up] (0: none)."""
+        assert self.covariance is not None
+        return self.covariance
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any], n: int) -> State:
@@ -115,6 +153,8 @@ class State:
             runs_measured=int(data.get("runs_measured", 0)),
             batch=None if batch is None else Batch.from_json(batch),
             estimate=None if estimate is None else Batch.from_json(estimate),
+            warmup_deg=np.asarray(data.get("warmup_deg", np.zeros(n)), float),
+            covariance=kalman.unpack(data.get("covariance"), n),
         )
 
 
@@ -143,7 +183,10 @@ class ControlStep:
 
 # ------------------------------------------------------------------------------ estimation
 def predicted_offset(state: State, law: str) -> np.ndarray:
-    """(n,) the offset the controller expects in the next run: a + D (dewma), else a."""
+    """(n,) the offset the controller expects in the next run: a + D (dewma), a + D + W
+    (kalman), else a."""
+    if law == "kalman":
+        return state.level_deg + state.drift_deg + state.warmup
     return state.level_deg + (state.drift_deg if law == "dewma" else 0.0)
 
 
@@ -202,7 +245,6 @@ def update(
     e = np.where(seen, z - prediction, np.nan)
     sigma = innovation_sigma(se)
     unknown = state.fresh == 0  # nothing measured yet: no prediction to judge a change by
-    starting = unknown & (law != "eq1")  # eq. (1) uses its gain from the first run on
     if detected is not None:
         up, down = detected.state.cusum_up, detected.state.cusum_down
         changed = detected.changed.copy()
@@ -214,25 +256,79 @@ def update(
             threshold=settings.change_threshold,
         )
     changed &= seen & ~unknown
+    fed = apply_dead_band(np.where(seen, e, 0.0), settings.dead_band_deg)
+    if law == "kalman":
+        level, drift, warmup, cov, weight = kalman_estimate(state, z, se, fed, changed, settings)
+    else:
+        level, drift, weight = ewma_estimate(state, z, se, fed, changed, settings)
+        warmup, cov = state.warmup, state.cov
+    if law in ("dewma", "kalman"):  # a drift just started explains its innovation: sums restart
+        up = np.where((state.fresh == 1) & ~changed, 0.0, up)
+        down = np.where((state.fresh == 1) & ~changed, 0.0, down)
+    fresh = np.where(seen & ~(changed & (state.fresh == 1)), state.fresh + 1, state.fresh)
+    runs = state.runs_measured + int(seen.any())
+    new = State(level, drift, up, down, fresh, runs, state.batch, state.estimate, warmup, cov)
+    return Update(new, z, e, np.where(seen, weight, 0.0), sigma, changed)
+
+
+def ewma_estimate(
+    state: State,
+    z: np.ndarray,
+    se: np.ndarray,
+    fed: np.ndarray,
+    changed: np.ndarray,
+    settings: Settings,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """eq1, ewma, dewma: (level, drift, weight) (n,) after a run that measured the offsets z
+    (n,) (nan: not measured) with standard errors se, the innovations as fed back ``fed`` (the
+    dead band applied) and the bends whose change detector fired."""
+    law = settings.law
+    seen = np.isfinite(z)
+    prediction = predicted_offset(state, law)
+    starting = (state.fresh == 0) & (law != "eq1")  # eq. (1) uses its gain from the first run
     level_gain, drift_gain = gains(state.fresh, settings)
     initial = level_gain >= 1.0  # the estimate starts: no significance weighting
-    fed = apply_dead_band(np.where(seen, e, 0.0), settings.dead_band_deg)
     weight = np.where(initial | (law == "eq1"), 1.0, significance_weight(fed, se))
     level = prediction + level_gain * weight * fed
     drift = state.drift_deg + drift_gain * weight * fed
-    if law == "dewma":  # a drift just started explains its innovation: the sums start again
-        up = np.where((state.fresh == 1) & ~changed, 0.0, up)
-        down = np.where((state.fresh == 1) & ~changed, 0.0, down)
     # a change: the level takes this run's offset as it is (a full correction); the drift, the
     # machine's, stays; a change in the drift's first run leaves it to the next run
     level = np.where(changed | starting, z, level)
     drift = np.where(changed | starting, state.drift_deg, drift)
-    fresh = np.where(seen & ~(changed & (state.fresh == 1)), state.fresh + 1, state.fresh)
     level = np.where(seen, level, prediction)
     drift = np.where(seen, drift, state.drift_deg)
-    runs = state.runs_measured + int(seen.any())
-    new = State(level, drift, up, down, fresh, runs, state.batch, state.estimate)
-    return Update(new, z, e, np.where(seen, weight, 0.0), sigma, changed)
+    return level, drift, weight
+
+
+def kalman_estimate(
+    state: State,
+    z: np.ndarray,
+    se: np.ndarray,
+    fed: np.ndarray,
+    changed: np.ndarray,
+    settings: Settings,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The kalman law (:mod:`hairpin_watch.kalman`): (level, drift, warm-up, weight) (n,) and
+    the covariance (n, 3, 3), arguments as :func:`ewma_estimate`. The first run measured starts
+    the filter from its prior; a change restarts the level at z (the drifts stay); a bend
+    measured before without a covariance (a state of another law) gets the prior around its
+    estimate; weight: the level's gain."""
+    seen = np.isfinite(z)
+    se = np.where(np.isfinite(se), se, 0.0)
+    x = np.stack([state.level_deg, state.drift_deg, state.warmup], axis=1)
+    _, p0 = kalman.prior(state.level_deg, se, settings.drift_sd_deg, settings.warmup_sd_deg)
+    known = state.cov[:, 0, 0] > 0
+    p = np.where(known[:, None, None], state.cov, p0)
+    q = np.array([settings.level_noise_deg**2, settings.drift_noise_deg**2, 0.0])
+    xp, pp = kalman.predict(x, p, kalman.transition(settings.warmup_runs), q)
+    xc, pc, k = kalman.correct(xp, pp, np.where(seen, xp[:, 0] + fed, np.nan), se)
+    xr, pr = kalman.restart_level(xp, pp, z, se, changed)
+    xs, ps = kalman.prior(np.where(seen, z, 0.0), se, settings.drift_sd_deg, settings.warmup_sd_deg)
+    start = (state.fresh == 0) & seen
+    xc = np.where(changed[:, None], xr, np.where(start[:, None], xs, xc))
+    pc = np.where(changed[:, None, None], pr, np.where(start[:, None, None], ps, pc))
+    weight = np.where(changed | start, 1.0, k[:, 0])
+    return xc[:, 0], xc[:, 1], xc[:, 2], pc, weight
 
 
 # ------------------------------------------------------------------------------ the program

@@ -184,7 +184,7 @@ class ScanProcessor:
         )
         use = bends & np.isfinite(z)
         state.level_deg = np.where(use, z, state.level_deg)
-        for name in ("drift_deg", "cusum_up", "cusum_down", "fresh"):
+        for name in ("drift_deg", "warmup_deg", "cusum_up", "cusum_down", "fresh"):
             setattr(state, name, np.where(use, 0, getattr(state, name)))
         return machine_model.used(model, np.flatnonzero(use), z, sd)
 

@@ -16,13 +16,14 @@ from typing import Any
 
 import numpy as np
 
-from hairpin_watch.control import Settings, Update
+from hairpin_watch.control import KALMAN_KEYS, Settings, Update
 from hairpin_watch.design import Design
 
 LAW_TEXT = {
     "eq1": "paper eq. 1",
     "ewma": "EWMA of the offset",
     "dewma": "double EWMA: offset and drift",
+    "kalman": "Kalman filter: offset, wear and warm-up",
 }
 
 SCHEMA_NAME = "hairpin-watch/bending-program"
@@ -66,6 +67,7 @@ def controller_block(settings: Settings, identify_batch: bool) -> dict[str, Any]
         "drift_gain": settings.drift_gain,
         "dead_band_deg": settings.dead_band_deg,
         "change_threshold": settings.change_threshold,
+        **{key: getattr(settings, key) for key in KALMAN_KEYS},
         "identify_batch": bool(identify_batch),
     }
 
@@ -142,7 +144,7 @@ def build_program(
                 "residual_deg": _num(residual_deg[k]),
                 "inside_validity": bool(inside[k]),
                 "offset_deg": None if state is None else _num(state.level_deg[k]),
-                "drift_deg": None if state is None else _num(state.drift_deg[k]),
+                "drift_deg": None if state is None else _num(state.drift_deg[k] + state.warmup[k]),
                 "change": bool(update is not None and update.changed[k]),
             }
         )

@@ -68,11 +68,11 @@ def test_init_watch_once_status(tmp_path):
     assert (verdicts["run"], verdicts["parts"], verdicts["in_tolerance"]) == (0, 1, 0)
     assert verdicts["out"][0]["name"] == "one.stl"
     assert verdicts["out"][0]["failures"][0].startswith("BOP 1 -0.49")
-    assert status["controller"]["law"] == "dewma" and status["batch"] is None
+    assert status["controller"]["law"] == "kalman" and status["batch"] is None
     (cell / "inbox" / "waiting.stl").write_bytes(b"x")
     text = hw("status", cell).stdout
     assert "latest program: run 0" in text and "1 of 2 part(s)" in text
-    assert "controller: dewma" in text and "verdicts of run 0: 0 of 1 part(s) in tolerance" in text
+    assert "controller: kalman" in text and "verdicts of run 0: 0 of 1 part(s) in tolerance" in text
     assert "one.stl: out of tolerance: BOP 1 -0.49" in text
     assert "queue: 1 file(s) in inbox (waiting.stl)" in text and "junk.obj" in text
     log = (cell / "hairpin-watch.log").read_text()

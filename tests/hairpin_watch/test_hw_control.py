@@ -152,6 +152,46 @@ def test_a_jump_is_detected_and_corrected_in_one_run_and_the_drift_kept():
     assert np.all(du[np.abs(du) > 1e-9] > 0)
 
 
+def test_the_kalman_law_cancels_a_linear_drift_and_a_fading_one_that_the_dewma_overshoots():
+    # die wear 0.03 deg per run and a warm-up that adds 0.02 deg per run at first, fading by
+    # exp(-1/2) a run (the kalman default's time constant): arithmetic, not the filter's code
+    def offsets(run):
+        warm = 0.02 * (1 - np.exp(-run / 2.0)) / (1 - np.exp(-1 / 2.0))
+        return [0.7 + 0.03 * run + warm, 0.5 + 0.03 * run + warm]
+
+    kalman, _ = loop(Settings(law="kalman", change_threshold=0), offsets, 12)
+    dewma, _ = loop(Settings(law="dewma", change_threshold=0), offsets, 12)
+    linear, _ = loop(Settings(law="kalman", change_threshold=0), lambda r: [0.7 + 0.03 * r] * 2, 12)
+    assert np.abs(linear[6:]).max() < 0.003  # wear alone: learnt and cancelled
+    assert np.abs(kalman[9:]).max() < 0.003  # wear and warm-up told apart
+    assert np.abs(dewma[3:6]).max() > 0.015  # the double EWMA learns the early drift, overshoots
+    assert np.sqrt(np.mean(kalman[3:] ** 2)) < 0.3 * np.sqrt(np.mean(dewma[3:] ** 2))
+
+
+def test_the_kalman_law_weighs_a_run_by_its_standard_error():
+    settings = Settings(law="kalman")
+    state = control.update(State.initial(2), np.zeros(2), np.full(2, 0.01), settings).state
+    assert np.all(state.cov[:, 0, 0] > 0) and state.fresh.tolist() == [1, 1]
+    # the same innovation, one bend measured sure, the other unsure: the sure one moves more
+    after = control.update(state, np.full(2, 0.02), np.array([0.005, 0.05]), settings)
+    moved = control.predicted_offset(after.state, "kalman")
+    assert moved[0] > moved[1] > 0 and after.weight[0] > after.weight[1]
+    # a bend not measured keeps its prediction and grows its uncertainty
+    missed = control.update(state, np.array([0.0, np.nan]), np.full(2, 0.01), settings).state
+    assert missed.cov[1, 0, 0] > state.cov[1, 0, 0] and missed.fresh[1] == 1
+
+
+def test_the_kalman_law_corrects_a_jump_in_one_run_and_keeps_the_drift():
+    def offsets(run):
+        return [0.7 + 0.03 * run + (0.2 if run >= 6 else 0.0)] * 2
+
+    dev, bends = loop(Settings(law="kalman"), offsets, 10)
+    assert np.all(np.abs(dev[6]) > 0.15)
+    assert np.abs(dev[7:]).max() < 0.005
+    du = np.diff(bends, axis=0)[1:, 0]
+    assert np.all(du[np.abs(du) > 1e-9] > 0)
+
+
 def test_significance_weight_and_gains():
     w = control.significance_weight(np.array([0.0, 0.01, 0.1]), np.array([0.01, 0.01, 0.01]))
     np.testing.assert_allclose(w, [0.0, 0.5, 100 / 101])
@@ -173,10 +213,20 @@ def test_the_state_round_trips_through_json():
         4,
         Batch(81.0, 470.0, 0.8, (1.0, 5.0, 0.01), 2),
     )
+    state.warmup_deg = np.array([0.01, -0.002])
+    state.cov[:] = [[4e-4, 1e-5, 2e-5], [1e-5, 9e-6, -1e-6], [2e-5, -1e-6, 4e-6]]
     again = State.from_json(state.to_json(), 2)
-    for key in ("level_deg", "drift_deg", "cusum_up", "cusum_down", "fresh"):
+    for key in ("level_deg", "drift_deg", "cusum_up", "cusum_down", "fresh", "warmup_deg"):
         np.testing.assert_allclose(getattr(again, key), getattr(state, key))
+    np.testing.assert_allclose(again.cov, state.cov)
     assert again.batch == state.batch and again.runs_measured == 4
+    # a state of the daemon before the kalman law: no warm-up, no covariance; the kalman law
+    # then starts its covariance from the prior around the estimate
+    old = {k: v for k, v in state.to_json().items() if k not in ("warmup_deg", "covariance")}
+    restored = State.from_json(old, 2)
+    assert not restored.warmup.any() and not restored.cov.any()
+    step = control.update(restored, restored.level_deg + 0.01, np.full(2, 0.01), Settings("kalman"))
+    assert np.all(step.state.cov[:, 0, 0] > 0) and np.all(np.isfinite(step.state.level_deg))
 
 
 def test_a_bend_beyond_the_validity_goes_to_the_bound_and_is_measured_on():

@@ -31,12 +31,17 @@ def test_config_roundtrip_and_errors(tmp_path):
     cfg = config.load_config(tmp_path)
     assert (cfg.name, cfg.parts_per_run) == ("c7", 6)
     assert cfg.control == {
-        "law": "dewma",
+        "law": "kalman",
         "gain": 0.5,
         "level_gain": 0.5,
         "drift_gain": 0.1,
         "dead_band_deg": 0.05,
         "change_threshold": 4.0,
+        "warmup_runs": 2.0,
+        "drift_sd_deg": 0.05,
+        "warmup_sd_deg": 0.02,
+        "level_noise_deg": 0.01,
+        "drift_noise_deg": 0.002,
         "identify_batch": False,
         "repeatability_deg": 0.02,
         "outlier_sigma": 5.0,
@@ -44,7 +49,8 @@ def test_config_roundtrip_and_errors(tmp_path):
         "max_deviation_deg": 10.0,
         "symmetric_parts": "average",
     }
-    assert cfg.settings.law == "dewma" and cfg.settings.gain == 0.5
+    assert cfg.settings.law == "kalman" and cfg.settings.gain == 0.5
+    assert cfg.settings.warmup_runs == 2.0
     assert (cfg.outliers.floor_deg, cfg.outliers.limit_sigma) == (0.02, 5.0)
     assert cfg.tolerance == {"angle_deg": 0.0, "length_mm": 0.0}
     assert cfg.watch["observer"] == "polling"
@@ -57,13 +63,18 @@ def test_config_roundtrip_and_errors(tmp_path):
     with pytest.raises(UserError, match="gain must be in"):
         config.load_config(tmp_path)
     path.write_text('[control]\nlaw = "pid"\n')
-    with pytest.raises(UserError, match="control.law must be one of 'eq1', 'ewma', 'dewma'"):
+    with pytest.raises(
+        UserError, match="control.law must be one of 'eq1', 'ewma', 'dewma', 'kalman'"
+    ):
         config.load_config(tmp_path)
     path.write_text("[control]\nidentify_batch = 1\n")
     with pytest.raises(UserError, match="identify_batch must be true or false"):
         config.load_config(tmp_path)
     path.write_text("[tolerance]\nangle_deg = -0.1\n")
     with pytest.raises(UserError, match="tolerance.angle_deg must not be negative"):
+        config.load_config(tmp_path)
+    path.write_text("[control]\nwarmup_sd_deg = -0.01\n")
+    with pytest.raises(UserError, match="control.warmup_sd_deg must not be negative"):
         config.load_config(tmp_path)
     path.write_text("[control]\nrepeatability_deg = 0\n")
     with pytest.raises(UserError, match="repeatability_deg must be positive"):
@@ -160,7 +171,7 @@ def test_program_document_validates_and_has_the_operations():
         "bend_deg": 61.1,
     }
     assert doc["control"][0]["deviation_deg"] == -0.7 and doc["tail_feed_mm"] == 60.0
-    assert doc["control"][0]["stderr_deg"] == 0.008 and doc["controller"]["law"] == "dewma"
+    assert doc["control"][0]["stderr_deg"] == 0.008 and doc["controller"]["law"] == "kalman"
     assert doc["batch"]["youngs_modulus_gpa"] == 81.5
     import jsonschema
 
