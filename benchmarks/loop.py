@@ -3,15 +3,18 @@
     nice -n 10 .venv/bin/python benchmarks/loop.py [--runs 12] [--parts 6] [--jobs 2]
         [--world realistic] [--laws eq1,ewma,dewma] [--identify off,on] [--cases ...]
         [--plot samples/controllers.png] [--control level_gain=0.3,drift_gain=0.05]
+        [--scanner ideal|realistic] [--seed 0]
 
 For each case (the paper's part on its three wires, and the 3-D part samples/designs/
-spatial_4bend.json) and each controller (eq. 1 at gain 1, the paper's; EWMA; double EWMA; each
-without and with batch identification) the real loop runs in one process: the virtual cell
-(FMU, the world's machine, batches, drift, misloads, bad scans) bends and scans every part into
-an STL in inbox/, the daemon (hairpin_watch.daemon.Daemon, with the geometry model and the
+spatial_4bend.json) and each controller (eq. 1 at gain 1, the paper's; EWMA; double EWMA; the
+Kalman filter of wear and warm-up; each without and with batch identification) the real loop
+runs in one process: the virtual cell (FMU, the world's machine, batches, drift, misloads, bad
+scans) bends and scans every part into an STL in inbox/ under the scanner profile ``--scanner``
+(plant_fmu.scanning), the daemon (hairpin_watch.daemon.Daemon, with the geometry model and the
 metamodel) takes each scan and writes the next program, for ``--runs`` runs of ``--parts``
-parts; the world changes the batch at run 6. Scored on the truth (virtual-cell.jsonl), never on
-the scans:
+parts; the world changes the batch at run 6. A scan the daemon rejects (the geometry model could
+not read it) is replaced by another part, as an operator would, and counted. Scored on the truth
+(virtual-cell.jsonl), never on the scans:
 
 - run 1: max |true mean deviation| over the bends in the first controlled run
 - rms: steady-state RMS of the true mean deviation (runs 3 on, except the batch-change run and
@@ -67,6 +70,7 @@ class Result:
     bend_deg: list[list[float]]  # per program: die angles
     moves: dict[str, float] = field(default_factory=dict)
     seconds: float = 0.0
+    rejected: int = 0  # scans the daemon rejected (each replaced by another part)
 
 
 def cases() -> dict[str, tuple[Path, dict | None]]:
@@ -122,6 +126,7 @@ def run_case(case: str, law: str, identify: bool, args: argparse.Namespace) -> R
         seed = args.seed + sorted(cases()).index(case)
         bend_deg = []
         moved = {"misload": 0.0, "bad": 0.0, "misload_cost": 0.0, "bad_cost": 0.0}
+        rejected = 0
         with (
             Daemon(cell_dir) as daemon,
             VirtualCell(
@@ -132,6 +137,7 @@ def run_case(case: str, law: str, identify: bool, args: argparse.Namespace) -> R
                 part_name="p",
                 seed=seed,
                 world=world,
+                scanner_profile=args.scanner,
                 chunks=1,
                 chunk_delay_s=0.0,
                 log=lambda line: None,
@@ -141,10 +147,8 @@ def run_case(case: str, law: str, identify: bool, args: argparse.Namespace) -> R
                 program = json.loads((cell_dir / "params" / NEXT_NAME).read_text())
                 assert program["run"] == run, (program["run"], run)
                 bend_deg.append([op["bend_deg"] for op in program["operations"]])
-                records = cell.make_run(program)
-                for record in records:
-                    outcome = daemon.process_file(cell_dir / "inbox" / record["file"])
-                    assert outcome is not None and outcome.status == "accepted", outcome
+                records, replaced = bend_run(daemon, cell, program, args.parts)
+                rejected += replaced
                 for kind, key in (("misload", "misload_deg"), ("bad", "scan_error_deg")):
                     for record in records:
                         if any(record[key]):
@@ -161,7 +165,30 @@ def run_case(case: str, law: str, identify: bool, args: argparse.Namespace) -> R
         bend_deg=bend_deg,
         moves=moved,
         seconds=time.perf_counter() - t0,
+        rejected=rejected,
     )
+
+
+MAX_REPLACED = 6  # per run: more rejected scans than that is a broken scanner, not a loop
+
+
+def bend_run(daemon, cell, program: dict, parts: int) -> tuple[list[dict], int]:
+    """The run's parts bent, scanned and taken by the daemon; a rejected scan is replaced by
+    another part (the next part number) until ``parts`` are accepted. Returns the records of
+    the accepted parts and the number replaced."""
+    records, replaced, part = [], 0, 0
+    while len(records) < parts:
+        if replaced > MAX_REPLACED:
+            raise RuntimeError(f"run {program['run']}: {replaced} scans rejected")
+        record = cell.deliver_part(program, part)
+        outcome = daemon.process_file(cell.cell_dir / "inbox" / record["file"])
+        assert outcome is not None and outcome.status in ("accepted", "rejected"), outcome
+        if outcome.status == "accepted":
+            records.append(record)
+        else:
+            replaced += 1
+        part += 1
+    return records, replaced
 
 
 def truth_per_run(records: list[dict]) -> dict:
@@ -228,7 +255,9 @@ def score(res: Result) -> dict[str, float]:
 
 
 def label(law: str, identify: bool) -> str:
-    name = {"eq1": "eq. (1) gain 1", "ewma": "EWMA", "dewma": "double EWMA"}[law]
+    name = {"eq1": "eq. (1) gain 1", "ewma": "EWMA", "dewma": "double EWMA", "kalman": "Kalman"}[
+        law
+    ]
     return name + (" + identification" if identify else "")
 
 
@@ -277,8 +306,8 @@ def plot(results: list[Result], path: Path) -> Path:
     names = list(dict.fromkeys(r.case for r in results))
     fig, axes = plt.subplots(1, len(names), figsize=(4.4 * len(names), 4.2), sharey=True)
     axes = np.atleast_1d(axes)
-    styles = {"eq1": "-", "ewma": "--", "dewma": "-"}
-    colours = {"eq1": "tab:gray", "ewma": "tab:blue", "dewma": "tab:orange"}
+    styles = {"eq1": "-", "ewma": "--", "dewma": "-", "kalman": "-"}
+    colours = {"eq1": "tab:gray", "ewma": "tab:blue", "dewma": "tab:orange", "kalman": "tab:green"}
     for ax, case in zip(axes, names):
         for res in (r for r in results if r.case == case):
             worst = np.max(np.abs(np.array(res.truth)), axis=1)
@@ -314,7 +343,10 @@ def main() -> int:
     parser.add_argument("--parts", type=int, default=6)
     parser.add_argument("--world", default="realistic")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--laws", default="eq1,ewma,dewma")
+    parser.add_argument("--laws", default="eq1,ewma,dewma,kalman")
+    from plant_fmu.scanning import DEFAULT_PROFILE, PROFILES
+
+    parser.add_argument("--scanner", default=DEFAULT_PROFILE, choices=sorted(PROFILES))
     parser.add_argument("--identify", default="off,on")
     parser.add_argument("--cases", default=",".join(cases()))
     parser.add_argument("--jobs", type=int, default=1)
@@ -337,7 +369,8 @@ def main() -> int:
         for case in args.cases.split(",")
     ]
     print(
-        f"world {args.world}, {args.runs} runs of {args.parts} parts, {len(combos)} loops "
+        f"world {args.world}, scanner {args.scanner}, seed {args.seed}, {args.runs} runs of "
+        f"{args.parts} parts, {len(combos)} loops "
         f"(cases {args.cases}), control {args.control or 'defaults'}; scored on the plant's "
         "truth; misload and bad scan: the largest die angle move, part left out / part made right"
     )
@@ -348,8 +381,10 @@ def main() -> int:
     for res in results:
         s = score(res)
         scored.setdefault((res.law, res.identify), []).append(s)
+        rejected = f", {res.rejected} scans rejected" if res.rejected else ""
         print(
-            line(f"{res.case:<10} {label(res.law, res.identify)}", s) + f"  [{res.seconds:.0f} s]"
+            line(f"{res.case:<10} {label(res.law, res.identify)}", s)
+            + f"  [{res.seconds:.0f} s{rejected}]"
         )
     print()
     print("over the cases (worst of each; rms: root mean square over the cases):")
