@@ -1,6 +1,6 @@
 """The closed loop in the realistic world, FMU in the loop: a real daemon process and a real
 virtual-cell process on a temporary cell folder, the paper's part, one wire, with the defaults a
-new cell gets (double EWMA, six parts per run).
+new cell gets (the Kalman law, six parts per run).
 
 The world is samples/worlds/realistic.toml with its batch change moved to run 5 and its random
 misloads and bad scans replaced by one of each at a fixed part, so that this small case holds
@@ -104,10 +104,8 @@ def test_run_1_and_the_steady_state_hold_the_bounds(loop):
     assert np.all(truth[0] < -0.8)  # run 0: the machine's and the batch's error together
     assert np.max(np.abs(truth[1])) <= 0.07  # the drift is unknowable after one run
     steady = [r for r in range(3, RUNS) if r not in (CHANGE_RUN, CHANGE_RUN + 1)]
-    # issue 10's bound is 0.02 deg; this small case (three steady runs) has 0.019 with this seed
-    # and 0.007 to 0.027 over seeds, and the benchmark's twelve-run cases 0.022 to 0.023: short
-    # of 0.02, so the test holds the controller to what it reaches, not to the bound
-    assert np.sqrt(np.mean(truth[steady] ** 2)) <= 0.025
+    rms = np.sqrt(np.mean(truth[steady] ** 2))
+    assert rms <= 0.02, rms  # issue 10's bound
 
 
 def test_a_batch_change_is_detected_and_corrected_one_run_later(loop):
