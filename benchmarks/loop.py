@@ -84,7 +84,11 @@ def cases() -> dict[str, tuple[Path, dict | None]]:
 def moves(daemon, cell, program: dict, record: dict, scratch: Path) -> tuple[float, float]:
     """How far one event part moved the next program's die angles: (against the run without
     the part, against the run with the same part made right). The daemon's own closing, made
-    again from its journal; the right part bent, scanned and measured like any other."""
+    again from its journal; the right part bent, scanned and measured like any other (nan when
+    the daemon could not read that scan: the realistic scanner may miss a bend)."""
+    from hairpin_watch.matching import MatchError
+    from hairpin_watch.rejects import BadScan
+
     run, name = int(program["run"]), record["file"]
     processor = daemon.processor
     actual = processor.reclose(run).step.bend_deg
@@ -92,8 +96,13 @@ def moves(daemon, cell, program: dict, record: dict, scratch: Path) -> tuple[flo
     data, _ = cell.make_part(program, int(record["part"]), clean=True)
     path = scratch / f"clean-{name}"
     path.write_bytes(data)
-    right = processor.reclose(run, replaced={name: processor.deviation_of(path)}).step.bend_deg
-    path.unlink()
+    try:
+        deviation = processor.deviation_of(path)
+    except (MatchError, BadScan):
+        return float(np.max(np.abs(actual - without))), float("nan")
+    finally:
+        path.unlink()
+    right = processor.reclose(run, replaced={name: deviation}).step.bend_deg
     return float(np.max(np.abs(actual - without))), float(np.max(np.abs(actual - right)))
 
 
@@ -154,7 +163,7 @@ def run_case(case: str, law: str, identify: bool, args: argparse.Namespace) -> R
                         if any(record[key]):
                             left_out, cost = moves(daemon, cell, program, record, root)
                             moved[kind] = max(moved[kind], left_out)
-                            moved[f"{kind}_cost"] = max(moved[f"{kind}_cost"], cost)
+                            moved[f"{kind}_cost"] = np.nanmax([moved[f"{kind}_cost"], cost])
         truth = truth_per_run(read_truth(cell_dir))
     return Result(
         case=case,
