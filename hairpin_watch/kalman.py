@@ -82,12 +82,13 @@ def pack(p: np.ndarray) -> list[list[float]]:
 
 
 def unpack(rows, n: int) -> np.ndarray:
-    """The inverse of :func:`pack`; None (a state without a covariance) gives zeros (n, 3, 3)."""
-    p = np.zeros((n, 3, 3))
+    """The inverse of :func:`pack` (as many bends as ``rows`` has); None (a state without a
+    covariance) gives zeros (n, 3, 3)."""
     if rows is None:
-        return p
+        return np.zeros((n, 3, 3))
     i, j = np.triu_indices(3)
-    values = np.asarray(rows, float).reshape(n, 6)
+    values = np.asarray(rows, float).reshape(-1, 6)
+    p = np.zeros((len(values), 3, 3))
     p[:, i, j] = values
     p[:, j, i] = values
     return p
