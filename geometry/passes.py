@@ -20,6 +20,7 @@ import numpy as np
 from scipy.signal import savgol_filter
 from scipy.spatial import cKDTree
 
+from geometry.bend_axes import quarter_turns, section_angles
 from geometry.cuts import Cuts
 from geometry.errors import ScanError
 from geometry.faces import by_faces
@@ -195,6 +196,7 @@ def first_start(c: Cuts, nominal: Section | None, name: str) -> tuple[Start, np.
             # once more with the fitted section: a near-square wire needs the exact aspect
             center, theta = fit_poses_from_boxes(c.uv, c.sec, c.n_sec, start, center, theta)
     shape = np.tile([start[0], start[1], 0.0, 0.0], (c.n_sec, 1))
+    theta, shape = _course_start(c, theta, shape, good)
     stations = Keystones(center, theta, shape, np.zeros(c.n_sec), np.zeros(c.n_sec, int))
     return Start(stations, start, FIRST_CLIPS, fit_radius=False), ext[good]
 
@@ -202,13 +204,28 @@ def first_start(c: Cuts, nominal: Section | None, name: str) -> tuple[Start, np.
 def next_start(c: Cuts, carry: Carry, final: bool) -> Start:
     """A later section pass starts each cut's angle and shape from the nearest good cut of the
     last pass (its width axis projected into the new plane) and its center at the cut's sample
-    (good to ~0.05 mm now: points far off the contour never get weight)."""
+    (good to ~0.05 mm now: points far off the contour never get weight), each angle in the
+    course's quarter and in a bend along its axis (:func:`_course_start`)."""
     assert carry.reference is not None and carry.cut_samples is not None
     assert carry.cut_a_w is not None and carry.cut_shape is not None
-    j = cKDTree(carry.cut_samples).query(c.samples, k=1)[1]
-    theta0 = c.angles_of(carry.cut_a_w[j])
-    zero = Keystones(np.zeros((c.n_sec, 2)), theta0, carry.cut_shape[j], np.zeros(0), np.zeros(0))
+    gap, j = cKDTree(carry.cut_samples).query(c.samples, k=1)
+    theta0, shape = _course_start(
+        c, c.angles_of(carry.cut_a_w[j]), carry.cut_shape[j], gap < c.spacing_mm
+    )
+    zero = Keystones(np.zeros((c.n_sec, 2)), theta0, shape, np.zeros(0), np.zeros(0))
     return Start(zero, carry.reference, FINAL_CLIPS if final else NEXT_CLIPS)
+
+
+def _course_start(
+    c: Cuts, theta: np.ndarray, shape: np.ndarray, seen: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The start angles (n,) rad and shapes (n, 4) of a pass's stations from theta and shape,
+    in the quarter the course says (:func:`geometry.bend_axes.section_angles`: a straight's
+    stations in the quarter most of them fit, a bend's along its own axis; seen (n,) bool: the
+    stations that were fitted), the shapes turned with them. A section seen from one side fits
+    turned by a quarter as well, and from there a pass keeps it."""
+    turned = section_angles(_turning(c), c.t, c.e1, c.e2, theta, seen, c.spacing_mm)
+    return turned, quarter_turns(theta, turned, shape)
 
 
 def _prior(section: Section) -> np.ndarray:

@@ -1,0 +1,158 @@
+"""Which way a section lies, by the course of the centerline.
+
+A near-square section seen from one side does not say which of its pairs of faces is which: a
+keystone fit turned by a quarter fits three seen faces as well (the nominal's sizes are only a
+weak prior against hundreds of points), and a station that starts near the wrong quarter stays
+there. The course says which:
+
+- along a straight the section keeps its angle in the transport frame, or twists it slowly (a
+  torsion), never by a quarter from one station to the next: its stations' angles mod 90 deg
+  follow one line, and the quarter most of its stations fit is the straight's;
+- a bend turns the tangent about one axis of the section, its binormal ``b = t x dt/ds``: the
+  width axis of an h bend, the height axis of a w bend, whatever the section's aspect; and it
+  does not twist the section, so of ``b`` and ``t x b`` the width axis is the one nearer the
+  width axis of the straights on either side.
+
+:func:`section_angles` gives the start angles of a pass's stations so, :func:`quarter_turns`
+carries a keystone's shape (hw, hh, tx, ty) through the quarter turns of its frame that this
+takes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: turning (1/mm) above which a station is in a bend and its binormal is the bend's axis (a
+#: bend's inner radius up to ~30 mm)
+BENT_PER_MM = 0.03
+#: a stretch below that turning shorter than this between two bent ones is part of the bend (a
+#: rough course's turning comes and goes), mm
+GAP_MM = 2.0
+#: a run of bent stations whose tangent turns less than this is no bend, deg
+MIN_TURN_DEG = 5.0
+#: a straight's stations within this arc of a bend's end give the width axis it meets, mm
+END_MM = 8.0
+#: a station turns about one of the straights' section axes when its binormal lies this close
+#: to one, deg (else its turning is a wobble of a rough course)
+ON_AXIS_DEG = 15.0
+#: a straight's angles are smoothed by a running median over this arc (a torsion stays), mm
+SMOOTH_MM = 5.0
+QUARTER = 0.5 * np.pi
+
+
+def section_angles(
+    turning: np.ndarray,
+    t: np.ndarray,
+    e1: np.ndarray,
+    e2: np.ndarray,
+    theta: np.ndarray,
+    seen: np.ndarray,
+    spacing_mm: float,
+) -> np.ndarray:
+    """Section angles (n,) rad of n consecutive stations spacing_mm apart, from their own
+    theta (n,) rad (seen (n,) bool: the stations a pass fitted):
+
+    - a straight (between bends: runs of stations turning more than BENT_PER_MM, gaps up to
+      GAP_MM closed): each seen station in the quarter most of them fit (their angles mod 90
+      deg unwrapped along it);
+    - a bend: the width axis of the straights beside it (within END_MM of its ends, each
+      straight's seen stations, weighed by their votes for its quarter) carried through it in the
+      transport frame, made exact by the station's bend axis b = t x turning (b or t x b,
+      whichever is nearer) where b lies within ON_AXIS_DEG of it (elsewhere the turning is a
+      rough course's wobble). A run that turns less than MIN_TURN_DEG or reaches a leg's end is
+      no bend, and keeps theta; so does a bend with no seen straight beside it.
+
+    Each angle is given mod 180 deg nearest theta. turning (n, 3) 1/mm: the turning of the
+    tangent (:func:`geometry.passes._turning`); t, e1, e2 (n, 3): the tangents and the
+    transport frame the angles are measured in (from e1 toward e2)."""
+    kappa = np.linalg.norm(turning, axis=1)
+    bent = _closed(kappa > BENT_PER_MM, max(int(round(GAP_MM / spacing_mm)), 1))
+    out = np.array(theta, dtype=float, copy=True)
+    straights = {}
+    for j0, j1 in _runs(~bent):
+        got = _straight_axis(theta[j0:j1], seen[j0:j1], spacing_mm)
+        if got is not None:
+            axis, votes = got
+            part = seen[j0:j1]
+            out[j0:j1][part] = _nearest_mod_pi(axis, theta[j0:j1][part])
+            straights[j0], straights[j1] = (axis, votes), (axis, votes)
+    reach = max(int(round(END_MM / spacing_mm)), 1)
+    b = np.cross(t, turning) / np.maximum(kappa, 1e-12)[:, None]
+    theta_b = np.arctan2(np.sum(b * e2, 1), np.sum(b * e1, 1))
+    for i0, i1 in _runs(bent):
+        if i0 == 0 or i1 == len(theta):
+            continue  # a leg's end (a rough course hooks there): no bend
+        if np.dot(t[i0], t[i1 - 1]) > np.cos(np.radians(MIN_TURN_DEG)):
+            continue  # a wobble of a rough course, or a bend too slight to tell its axis
+        # the width axis each straight meets the bend with (doubled: an axis has no sign)
+        meet = 0j
+        if i0 in straights:
+            axis, votes = straights[i0]
+            meet += votes * np.exp(2j * np.mean(axis[-reach:]))
+        if i1 in straights:
+            axis, votes = straights[i1]
+            meet += votes * np.exp(2j * np.mean(axis[:reach]))
+        if meet == 0:
+            continue
+        ref = 0.5 * np.angle(meet)
+        # the bend's axis b or t x b, whichever is nearer it: its offset mod 90 deg
+        off = (theta_b[i0:i1] - ref + 0.5 * QUARTER) % QUARTER - 0.5 * QUARTER
+        axis = ref + np.where(np.abs(off) < np.radians(ON_AXIS_DEG), off, 0.0)
+        out[i0:i1] = _nearest_mod_pi(axis, theta[i0:i1])
+    return out
+
+
+def _straight_axis(
+    theta: np.ndarray, seen: np.ndarray, spacing_mm: float
+) -> tuple[np.ndarray, float] | None:
+    """A straight's width axis (j,) rad at each of its j seen stations (angles theta (k,) rad,
+    seen (k,) bool) and its votes (how many more seen stations fit its quarter than the other),
+    or None (fewer than 3 seen). The angles mod 90 deg, unwrapped, give the axes' line (a
+    torsion turns it); each seen station votes for the quarter it sits in on that line."""
+    ids = np.flatnonzero(seen)
+    if len(ids) < 3:
+        return None
+    line = np.unwrap(4.0 * theta[ids]) / 4.0  # the axes mod 90 deg, continuous
+    odd = np.round((theta[ids] - line) / QUARTER).astype(int) % 2 == 1
+    votes = abs(2 * int(odd.sum()) - len(ids))
+    # a station off its neighbours' line is a bad fit: the line's running median
+    half = min(max(int(round(0.5 * SMOOTH_MM / spacing_mm)), 1), (len(ids) - 1) // 2)
+    pad = np.pad(line, half, mode="edge")
+    line = np.median(np.lib.stride_tricks.sliding_window_view(pad, 2 * half + 1), axis=1)
+    return line + (QUARTER if 2 * odd.sum() > len(ids) else 0.0), float(votes)
+
+
+def _nearest_mod_pi(axis: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """The axis angles (k,) rad, each shifted by whole half turns to lie nearest theta (k,)."""
+    return axis + np.pi * np.round((theta - axis) / np.pi)
+
+
+def quarter_turns(theta_from: np.ndarray, theta_to: np.ndarray, shape: np.ndarray) -> np.ndarray:
+    """Keystone shapes (n, 4) (hw, hh, tx, ty) fitted in frames at angles theta_from (n,) rad,
+    seen from frames at theta_to (n,) rad: each whole quarter turn between the two (the nearest)
+    swaps the sizes and the tapers (the flats become the flanks). In a frame a quarter turn on
+    (x' = y, y' = -x), the flanks |x| = hw - ty y are the flats |y'| = hw - ty x', and the flats
+    |y| = hh - tx x the flanks |x'| = hh + tx y'."""
+    k = np.round((theta_to - theta_from) / QUARTER).astype(int) % 4
+    out = np.array(shape, dtype=float, copy=True)
+    for _ in range(3):
+        turn = k > 0
+        hw, hh, tx, ty = out[turn].T
+        out[turn] = np.stack([hh, hw, ty, -tx], 1)
+        k = np.where(turn, k - 1, k)
+    return out
+
+
+def _closed(mask: np.ndarray, gap: int) -> np.ndarray:
+    """mask (n,) bool with its False runs of up to gap samples between two True runs set."""
+    out = mask.copy()
+    for j0, j1 in _runs(~mask):
+        if 0 < j0 and j1 < len(mask) and j1 - j0 <= gap:
+            out[j0:j1] = True
+    return out
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """The runs of True in mask (n,) bool as (start, stop) index pairs."""
+    edges = np.flatnonzero(np.diff(np.r_[0, mask.astype(np.int8), 0]))
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist()))

@@ -1,0 +1,136 @@
+"""A bend's section axes by the course (geometry.bend_axes): the bend's own binormal, the
+straights' width axis choosing which of its two axes is the width, and a keystone's shape carried
+through quarter turns of its frame.
+
+Truth: the courses are drawn here from circles and lines (not from the passes' cuts), the
+quarter turns checked against the keystone distance of the same points in both frames.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from geometry.bend_axes import quarter_turns, section_angles
+from geometry.curve import derivatives, transport_frame
+from geometry.keystone import frame_points, keystone_distance
+
+SPACING_MM = 0.25
+
+
+def _course(angle_deg: float = 60.0, rho_mm: float = 5.5, out_of_plane: bool = False):
+    """A line, an arc of angle_deg about the z axis (or, out_of_plane, about the y axis) and a
+    line: samples (n, 3) mm SPACING_MM apart, their tangents, turning (n, 3) 1/mm (the exact
+    curvature) and transport frame."""
+    s = np.arange(0.0, 30.0, SPACING_MM)
+    arc = np.radians(angle_deg) * rho_mm
+    pts = []
+    for si in np.r_[s, 30.0 + np.arange(0.0, arc, SPACING_MM), 30.0 + arc + s]:
+        if si < 30.0:
+            p = np.array([si, 0.0, 0.0])
+        elif si < 30.0 + arc:
+            phi = (si - 30.0) / rho_mm
+            p = np.array([30.0 + rho_mm * np.sin(phi), rho_mm * (1 - np.cos(phi)), 0.0])
+        else:
+            phi = arc / rho_mm
+            end = np.array([30.0 + rho_mm * np.sin(phi), rho_mm * (1 - np.cos(phi)), 0.0])
+            p = end + (si - 30.0 - arc) * np.array([np.cos(phi), np.sin(phi), 0.0])
+        pts.append(p)
+    pts = np.array(pts)
+    if out_of_plane:
+        pts = pts[:, [0, 2, 1]]
+    t, k = derivatives(pts, SPACING_MM)
+    e1, e2 = transport_frame(t)
+    return t, k, e1, e2
+
+
+@pytest.mark.parametrize("out_of_plane", [False, True])
+@pytest.mark.parametrize("straights_deg", [0.0, 6.0, 90.0, 176.0])
+def test_a_bend_takes_its_own_axis_on_the_straights_quarter(out_of_plane, straights_deg):
+    """The straights' stations lie at straights_deg (+-3 deg of fitting noise; the bend turns
+    about the axis at 0 deg), the bend's stations anywhere (a near-square section fitted turned
+    by a quarter, or by 40 deg): each bend station comes out exactly along the bend's axis or
+    across it, whichever the straights are nearer."""
+    t, k, e1, e2 = _course(out_of_plane=out_of_plane)
+    rng = np.random.default_rng(1)
+    n = len(t)
+    kappa = np.linalg.norm(k, axis=1)
+    bent = kappa > 0.03
+    theta = np.radians(straights_deg + rng.normal(0.0, 3.0, n))
+    theta[bent] = rng.uniform(-np.pi, np.pi, bent.sum())  # the bend's stations misfitted
+    out = section_angles(k, t, e1, e2, theta, np.ones(n, bool), SPACING_MM)
+    b = np.cross(t, k) / np.maximum(kappa, 1e-12)[:, None]
+    a_w = np.cos(out)[:, None] * e1 + np.sin(out)[:, None] * e2
+    along_b = np.abs(np.sum(a_w * b, 1))[bent]
+    # the straights' width axis, carried along the transport frame, meets b at the bend or
+    # stands across it (the straight lies in the plane z = 0, or y = 0)
+    ref = np.cos(np.radians(straights_deg)) * e1[0] + np.sin(np.radians(straights_deg)) * e2[0]
+    h_bend = abs(np.dot(ref, b[bent][len(b[bent]) // 2])) > np.sqrt(0.5)
+    if h_bend:
+        assert along_b.min() > np.cos(np.radians(1.0))
+    else:
+        assert along_b.max() < np.sin(np.radians(1.0))
+    # the straights keep their own angles, smoothed: their noise less
+    straight = (out[~bent] - np.radians(straights_deg) + np.pi / 2) % np.pi - np.pi / 2
+    assert np.abs(straight).max() < np.radians(5.0)
+
+
+def test_a_wobble_and_a_legs_end_keep_their_angles():
+    """A course that turns and turns back (a rough course's wobble) or hooks at its end is no
+    bend: its stations keep their angles, whatever they are (the straights' their own, smoothed
+    only)."""
+    n = 200
+    s = np.arange(n) * SPACING_MM
+    y = np.where(np.abs(s - 20.0) < 2.0, 0.05 * np.cos(np.pi * (s - 20.0) / 2.0) ** 2, 0.0)
+    y = y + np.where(s > 47.0, 0.3 * (s - 47.0) ** 2, 0.0)  # the end hooks
+    pts = np.stack([s, y, np.zeros(n)], 1)
+    t, k = derivatives(pts, SPACING_MM)
+    e1, e2 = transport_frame(t)
+    bent = np.linalg.norm(k, axis=1) > 0.03
+    assert bent[:100].any() and bent[150:].any()  # both turn more than a bend's threshold
+    rng = np.random.default_rng(2)
+    theta = np.where(bent, rng.uniform(-np.pi, np.pi, n), 0.3 + rng.normal(0.0, 0.02, n))
+    out = section_angles(k, t, e1, e2, theta, np.ones(n, bool), SPACING_MM)
+    assert np.array_equal(out[bent], theta[bent])
+    assert np.abs(out[~bent] - 0.3).max() < 0.05
+
+
+def test_a_straights_stations_take_the_quarter_most_of_them_fit():
+    """Along a straight that twists by 90 deg over 12 mm (a torsion), a third of the stations
+    fitted a quarter off (and some by a half turn, the same axis), and every one of them by up
+    to 2 deg: all come out on the twisting line, their noise smoothed."""
+    n = 160
+    s = np.arange(n) * SPACING_MM
+    t = np.tile([1.0, 0.0, 0.0], (n, 1))
+    e1, e2 = transport_frame(t)
+    rng = np.random.default_rng(4)
+    truth = 0.2 + np.radians(90.0) * np.clip((s - 14.0) / 12.0, 0.0, 1.0)
+    noise = rng.uniform(-1.0, 1.0, n) * np.radians(2.0)
+    flip = rng.random(n) < 0.33
+    theta = truth + noise + np.where(flip, np.pi / 2, 0.0) + np.pi * rng.integers(0, 2, n)
+    out = section_angles(np.zeros((n, 3)), t, e1, e2, theta, np.ones(n, bool), SPACING_MM)
+    dev = (out - truth + np.pi / 2) % np.pi - np.pi / 2
+    assert np.abs(dev).max() < np.radians(2.0)
+    assert np.sqrt(np.mean(dev**2)) < 0.8 * np.sqrt(np.mean(noise**2))
+
+
+def test_a_quarter_turned_frame_sees_the_same_keystone():
+    """Points at their distances from a keystone in one frame are at the same distances from
+    the quarter-turned shape in a frame turned by 90, 180 or 270 deg (and by 90 + 5 deg: the
+    nearest whole quarter turns)."""
+    rng = np.random.default_rng(3)
+    shape = np.array([[1.7, 1.5, 0.06, -0.18]])
+    uv = rng.uniform(-2.5, 2.5, (4000, 2))
+    sec = np.zeros(len(uv), int)
+    theta0 = np.array([0.4])
+    q0 = frame_points(uv, np.zeros((1, 2)), theta0, sec)[0]
+    d0 = keystone_distance(q0, shape, sec, 0.5, jacobian=False).sd
+    for turn_deg in (90.0, 180.0, 270.0, -90.0):
+        theta1 = theta0 + np.radians(turn_deg)
+        turned = quarter_turns(theta0, theta1, shape)
+        q1 = frame_points(uv, np.zeros((1, 2)), theta1, sec)[0]
+        d1 = keystone_distance(q1, turned, sec, 0.5, jacobian=False).sd
+        assert np.abs(d1 - d0).max() < 1e-9, turn_deg
+    assert np.array_equal(quarter_turns(theta0, theta0 + np.radians(95.0), shape),
+                          quarter_turns(theta0, theta0 + np.radians(90.0), shape))  # fmt: skip
+    assert np.array_equal(quarter_turns(theta0, theta0 + 0.3, shape), shape)

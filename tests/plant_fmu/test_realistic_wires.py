@@ -1,0 +1,91 @@
+"""The realistic scanner's scans of the near-square 3.20 x 2.80 wire read with their elements and
+axes right (issue 9): seen from above, such a section fits turned by a quarter as well as not,
+and `make demo` once rejected a good part for it ("another part: BOP 3 axis w (design h)").
+
+Truth: the bent elements the plant's realistic scanner (plant_fmu.scanning: sweep of the FE
+keystone section, ray-cast views, seams, spikes) swept the part from; never the section fit.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from geometry import scanner
+from geometry.analyze import analyze_file
+from plant_fmu import scanning
+
+#: the paper's second wire (demo: 3.20x2.80 r0.7), with its coating
+WIRE = {"width_mm": 3.2, "height_mm": 2.8, "edge_radius_mm": 0.7, "coating_mm": 0.1}
+
+
+def _bend(angle_deg: float, radius_mm: float, axis: str, rotation_deg: float) -> dict:
+    return {
+        "kind": "B",
+        "angle_deg": angle_deg,
+        "radius_mm": radius_mm,
+        "axis": axis,
+        "rotation_deg": rotation_deg,
+    }
+
+
+#: the paper's part as the demo's first runs bend it (springback left ~0.13 deg)
+PAPER = [
+    {"kind": "S", "length_mm": 60.0},
+    _bend(59.87, 4.1, "h", 0.0),
+    {"kind": "S", "length_mm": 25.0},
+    _bend(59.87, 4.1, "h", 0.0),
+    {"kind": "S", "length_mm": 25.0},
+    _bend(59.87, 4.1, "h", 0.0),
+    {"kind": "S", "length_mm": 60.0},
+]
+#: `make demo`'s run 1, part 4 on this wire as the plant bent it (virtual-cell.jsonl: the batch's
+#: true wire 3.22 x 2.785, the FMU's final angles and radius) and scanned it (its scan seed);
+#: within 3e-5 mm rms of the scan the demo once rejected, not the same to the bit (that run's
+#: program came from the daemon's run-0 readings of the code then)
+DEMO_WIRE = {"width_mm": 3.22, "height_mm": 2.785, "edge_radius_mm": 0.7, "coating_mm": 0.1}
+DEMO_PART = [
+    {"kind": "S", "length_mm": 60.0},
+    _bend(59.87077155193533, 4.113412404070265, "h", 0.0),
+    {"kind": "S", "length_mm": 25.0},
+    _bend(59.86722029965133, 4.113412404070265, "h", 0.0),
+    {"kind": "S", "length_mm": 25.0},
+    _bend(59.86097386049082, 4.113412404070264, "h", 0.0),
+    {"kind": "S", "length_mm": 60.0},
+]
+DEMO_SEED = 1985537898  # plant_fmu.cell.scan_seed(1, 1, 4): the second wire's cell, run 1, part 4
+#: a 3-D part: bends in height and width direction, radii 2 to 8 mm
+SPATIAL = [
+    {"kind": "S", "length_mm": 50.0},
+    _bend(59.87, 4.0, "h", 0.0),
+    {"kind": "S", "length_mm": 20.0},
+    _bend(74.87, 2.0, "w", 90.0),
+    {"kind": "S", "length_mm": 25.0},
+    _bend(44.87, 8.0, "h", -90.0),
+    {"kind": "S", "length_mm": 20.0},
+    _bend(29.87, 3.0, "w", 90.0),
+    {"kind": "S", "length_mm": 40.0},
+]
+
+
+def _pattern(elements: list[dict]) -> list[str]:
+    return [e["kind"] + e.get("axis", "") for e in elements]
+
+
+@pytest.mark.parametrize(
+    "part, wire, seed",
+    [(DEMO_PART, DEMO_WIRE, DEMO_SEED), (PAPER, WIRE, 4), (SPATIAL, WIRE, 1), (SPATIAL, WIRE, 2)],
+    ids=["paper-demo-run1-part4", "paper-4", "spatial-1", "spatial-2"],
+)
+def test_a_near_square_wire_reads_its_elements_and_axes(tmp_path, part, wire, seed):
+    """Mesh scans of the realistic profile, analyzed with the nominal wire as the daemon does:
+    the design's elements and bend axes (either direction of traversal), each bend within
+    issue 9's 0.05 deg. The code before the course-based section angles misread the 3-D part's
+    axes at both of these seeds."""
+    result, _ = scanning.scan_result(part, wire, seed=seed, name="realistic")
+    a = analyze_file(scanner.write_scan(result, tmp_path / "part.stl"), wire=WIRE)
+    got = a.elements if _pattern(a.elements) == _pattern(part) else a.elements[::-1]
+    assert _pattern(got) == _pattern(part), _pattern(a.elements)
+    for m, d in zip(got, part):
+        if d["kind"] == "B":
+            assert abs(m["angle_deg"] - d["angle_deg"]) < 0.05, (m, d)
+    assert a.to_dict()["wire_from_nominal"]  # seen from above: the table's side never seen
