@@ -37,6 +37,8 @@ END_MM = 8.0
 ON_AXIS_DEG = 15.0
 #: a straight's angles are smoothed by a running median over this arc (a torsion stays), mm
 SMOOTH_MM = 5.0
+#: a station within this of the course's angle keeps its own, deg
+KEEP_DEG = 10.0
 QUARTER = 0.5 * np.pi
 
 
@@ -62,7 +64,8 @@ def section_angles(
       rough course's wobble). A run that turns less than MIN_TURN_DEG or reaches a leg's end is
       no bend, and keeps theta; so does a bend with no seen straight beside it.
 
-    Each angle is given mod 180 deg nearest theta. turning (n, 3) 1/mm: the turning of the
+    A station within KEEP_DEG of the course's angle keeps its own (its fit knows better than a
+    line); each other angle is given mod 180 deg nearest theta. turning (n, 3) 1/mm: the turning of the
     tangent (:func:`geometry.passes._turning`); t, e1, e2 (n, 3): the tangents and the
     transport frame the angles are measured in (from e1 toward e2)."""
     kappa = np.linalg.norm(turning, axis=1)
@@ -99,7 +102,9 @@ def section_angles(
         off = (theta_b[i0:i1] - ref + 0.5 * QUARTER) % QUARTER - 0.5 * QUARTER
         axis = ref + np.where(np.abs(off) < np.radians(ON_AXIS_DEG), off, 0.0)
         out[i0:i1] = _nearest_mod_pi(axis, theta[i0:i1])
-    return out
+    # a station near where the course puts it keeps its own fit
+    near = np.abs((out - theta + 0.5 * np.pi) % np.pi - 0.5 * np.pi) < np.radians(KEEP_DEG)
+    return np.where(near, theta, out)
 
 
 def _straight_axis(

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from geometry.bend_axes import quarter_turns, section_angles
+from geometry.bend_axes import KEEP_DEG, quarter_turns, section_angles
 from geometry.curve import derivatives, transport_frame
 from geometry.keystone import frame_points, keystone_distance
 
@@ -49,8 +49,9 @@ def _course(angle_deg: float = 60.0, rho_mm: float = 5.5, out_of_plane: bool = F
 def test_a_bend_takes_its_own_axis_on_the_straights_quarter(out_of_plane, straights_deg):
     """The straights' stations lie at straights_deg (+-3 deg of fitting noise; the bend turns
     about the axis at 0 deg), the bend's stations anywhere (a near-square section fitted turned
-    by a quarter, or by 40 deg): each bend station comes out exactly along the bend's axis or
-    across it, whichever the straights are nearer."""
+    by a quarter, or by 40 deg): each bend station comes out along the bend's axis or across it,
+    whichever the straights are nearer, exactly where it was fitted farther off than KEEP_DEG;
+    a station nearer keeps its own fit."""
     t, k, e1, e2 = _course(out_of_plane=out_of_plane)
     rng = np.random.default_rng(1)
     n = len(t)
@@ -61,24 +62,22 @@ def test_a_bend_takes_its_own_axis_on_the_straights_quarter(out_of_plane, straig
     out = section_angles(k, t, e1, e2, theta, np.ones(n, bool), SPACING_MM)
     b = np.cross(t, k) / np.maximum(kappa, 1e-12)[:, None]
     a_w = np.cos(out)[:, None] * e1 + np.sin(out)[:, None] * e2
-    along_b = np.abs(np.sum(a_w * b, 1))[bent]
     # the straights' width axis, carried along the transport frame, meets b at the bend or
     # stands across it (the straight lies in the plane z = 0, or y = 0)
     ref = np.cos(np.radians(straights_deg)) * e1[0] + np.sin(np.radians(straights_deg)) * e2[0]
     h_bend = abs(np.dot(ref, b[bent][len(b[bent]) // 2])) > np.sqrt(0.5)
-    if h_bend:
-        assert along_b.min() > np.cos(np.radians(1.0))
-    else:
-        assert along_b.max() < np.sin(np.radians(1.0))
-    # the straights keep their own angles, smoothed: their noise less
+    off_deg = np.degrees(np.arccos(np.clip(np.abs(np.sum(a_w * b, 1)), 0.0, 1.0)))[bent]
+    off_deg = off_deg if h_bend else 90.0 - off_deg
+    kept = out[bent] == theta[bent]
+    assert kept.mean() < 0.3 and off_deg[~kept].max() < 1.0 and off_deg[kept].max() < KEEP_DEG
+    # the straights keep their own angles (those off by more than KEEP_DEG: on their line)
     straight = (out[~bent] - np.radians(straights_deg) + np.pi / 2) % np.pi - np.pi / 2
-    assert np.abs(straight).max() < np.radians(5.0)
+    assert np.abs(straight).max() < np.radians(KEEP_DEG)
 
 
 def test_a_wobble_and_a_legs_end_keep_their_angles():
     """A course that turns and turns back (a rough course's wobble) or hooks at its end is no
-    bend: its stations keep their angles, whatever they are (the straights' their own, smoothed
-    only)."""
+    bend: its stations keep their angles, whatever they are."""
     n = 200
     s = np.arange(n) * SPACING_MM
     y = np.where(np.abs(s - 20.0) < 2.0, 0.05 * np.cos(np.pi * (s - 20.0) / 2.0) ** 2, 0.0)
@@ -91,14 +90,14 @@ def test_a_wobble_and_a_legs_end_keep_their_angles():
     rng = np.random.default_rng(2)
     theta = np.where(bent, rng.uniform(-np.pi, np.pi, n), 0.3 + rng.normal(0.0, 0.02, n))
     out = section_angles(k, t, e1, e2, theta, np.ones(n, bool), SPACING_MM)
-    assert np.array_equal(out[bent], theta[bent])
-    assert np.abs(out[~bent] - 0.3).max() < 0.05
+    assert np.array_equal(out, theta)
 
 
 def test_a_straights_stations_take_the_quarter_most_of_them_fit():
     """Along a straight that twists by 90 deg over 12 mm (a torsion), a third of the stations
     fitted a quarter off (and some by a half turn, the same axis), and every one of them by up
-    to 2 deg: all come out on the twisting line, their noise smoothed."""
+    to 2 deg: all come out on the twisting line (the flipped ones turned onto it, the others
+    kept)."""
     n = 160
     s = np.arange(n) * SPACING_MM
     t = np.tile([1.0, 0.0, 0.0], (n, 1))
@@ -111,7 +110,7 @@ def test_a_straights_stations_take_the_quarter_most_of_them_fit():
     out = section_angles(np.zeros((n, 3)), t, e1, e2, theta, np.ones(n, bool), SPACING_MM)
     dev = (out - truth + np.pi / 2) % np.pi - np.pi / 2
     assert np.abs(dev).max() < np.radians(2.0)
-    assert np.sqrt(np.mean(dev**2)) < 0.8 * np.sqrt(np.mean(noise**2))
+    assert np.array_equal(out[~flip], theta[~flip])
 
 
 def test_a_quarter_turned_frame_sees_the_same_keystone():
