@@ -19,9 +19,8 @@ from typing import Any
 from plant_fmu.bent_section import bent_section
 from plant_fmu.errors import PlantError
 
-#: the virtual cell's scanner by default (cell and demo say which in their first line). "ideal":
-#: the realistic profile still misreads a bend axis of the near-square 3.20 x 2.80 wire (issue 9)
-DEFAULT_PROFILE = "ideal"
+#: the virtual cell's scanner by default (cell and demo say which in their first line)
+DEFAULT_PROFILE = "realistic"
 
 
 @dataclass(frozen=True)

@@ -9,8 +9,8 @@ HELP = "run the virtual bending cell (FMU machine + scanner simulation) on a cel
 DESCRIPTION = """\
 The virtual cell behaves like the real one: it waits for params/next.json, bends the run's parts
 with the HairpinBender FMU, scans each part with the scanner simulation (--scanner; by default
-the ideal profile: the nominal section seen from all around with noise and holes; "realistic"
-adds bent sections, stripped ends, three views from above, seams and spikes), says which in
+the realistic profile: bent sections, stripped ends, three views from above, seams, spikes, noise,
+holes; "ideal" is the nominal section seen from all around with noise and holes), says which in
 its first line, and writes the scans into inbox/ in chunks as <part>_run-<N>_<k>.stl; then it
 waits for the next program. What the machine, the wire and the scanner do is the world
 (--world: a name from samples/worlds or a world file; default "realistic": machine errors that
@@ -84,8 +84,8 @@ def add_parser(subparsers) -> None:
         "--scanner",
         choices=("realistic", "ideal"),
         default=None,
-        help="scanner profile: ideal (nominal sections seen from all around, noise, holes; the "
-        "default) or realistic (bent sections, three views from above, seams, spikes)",
+        help="scanner profile: realistic (bent sections, three views from above, seams, spikes; "
+        "the default) or ideal (nominal sections seen from all around, noise, holes)",
     )
     p.add_argument(
         "--timeout",

@@ -200,7 +200,7 @@ def test_cell_process_stops_cleanly_on_sigterm_while_waiting(cell_dir):
     )
     first = proc.stdout.readline()  # the cell says it waits once its signal handlers are set
     assert "waiting for" in first, first
-    assert first.startswith("cell: scanner ideal ("), first  # the default profile, named
+    assert first.startswith("cell: scanner realistic ("), first  # the default profile, named
     with ProgramReads(cell_dir / "params") as reads:
         _replace(cell_dir / "params" / "next.json", "{}")  # no program: it keeps waiting
         reads.wait_more(1, 60, "the cell to look for its program")  # in its waiting loop

@@ -63,7 +63,7 @@ def test_demo_json_quick(tmp_path):
     assert verify.returncode == 0, verify.stderr[-1000:]
     # a progress line per run and wire went to stderr, the JSON alone to stdout
     assert done.stderr.startswith("world realistic")
-    assert "; scanner ideal (" in done.stderr.splitlines()[0]  # the cells' default profile
+    assert "; scanner realistic (" in done.stderr.splitlines()[0]  # the cells' default profile
     assert sum("run" in line and "mean deviation" in line for line in done.stderr.splitlines()) == 6
     # every wire's processes were stopped: their logs end with a clean exit of the daemon
     assert (folder / "convergence.png").exists()
