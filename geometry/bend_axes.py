@@ -13,9 +13,9 @@ there. The course says which:
   does not twist the section, so of ``b`` and ``t x b`` the width axis is the one nearer the
   width axis of the straights on either side.
 
-:func:`section_angles` gives the start angles of a pass's stations so, :func:`quarter_turns`
-carries a keystone's shape (hw, hh, tx, ty) through the quarter turns of its frame that this
-takes.
+:func:`section_angles` gives the start angles of a pass's stations so (a station near where the
+course puts it keeps its own), :func:`quarter_turns` carries a keystone's shape (hw, hh, tx, ty)
+through the quarter turns of its frame that this takes.
 """
 
 from __future__ import annotations
@@ -55,19 +55,19 @@ def section_angles(
     theta (n,) rad (seen (n,) bool: the stations a pass fitted):
 
     - a straight (between bends: runs of stations turning more than BENT_PER_MM, gaps up to
-      GAP_MM closed): each seen station in the quarter most of them fit (their angles mod 90
-      deg unwrapped along it);
+      GAP_MM closed): each seen station on its line (their angles mod 90 deg unwrapped along
+      it, a running median over SMOOTH_MM) in the quarter most of them fit;
     - a bend: the width axis of the straights beside it (within END_MM of its ends, each
-      straight's seen stations, weighed by their votes for its quarter) carried through it in the
-      transport frame, made exact by the station's bend axis b = t x turning (b or t x b,
+      straight's seen stations, weighed by their votes for its quarter) carried through it in
+      the transport frame, made exact by the station's bend axis b = t x turning (b or t x b,
       whichever is nearer) where b lies within ON_AXIS_DEG of it (elsewhere the turning is a
       rough course's wobble). A run that turns less than MIN_TURN_DEG or reaches a leg's end is
       no bend, and keeps theta; so does a bend with no seen straight beside it.
 
     A station within KEEP_DEG of the course's angle keeps its own (its fit knows better than a
-    line); each other angle is given mod 180 deg nearest theta. turning (n, 3) 1/mm: the turning of the
-    tangent (:func:`geometry.passes._turning`); t, e1, e2 (n, 3): the tangents and the
-    transport frame the angles are measured in (from e1 toward e2)."""
+    line); each other angle is given mod 180 deg nearest theta. turning (n, 3) 1/mm: the
+    turning of the tangent (:func:`geometry.passes._turning`); t, e1, e2 (n, 3): the tangents
+    and the transport frame the angles are measured in (from e1 toward e2)."""
     kappa = np.linalg.norm(turning, axis=1)
     bent = _closed(kappa > BENT_PER_MM, max(int(round(GAP_MM / spacing_mm)), 1))
     out = np.array(theta, dtype=float, copy=True)
