@@ -22,8 +22,10 @@ times the arc: what the FMU computes with a free length 0) and the effective fre
 
 the straight-wire length that, bent by the recovered curvature dk of the arc, recovers what the
 ends add: the quantity the FMU's ``free_length_mm`` stands for. That split of one run needs an arc
-longer than the ends' reach (the extent t); where the draw converges today (up to ~2.3 mm drawn)
-it is not, and benchmarks/fe_draw.py takes the ends from the springback's line in the angle instead.
+well beyond the ends' reach (the extent t) and more than a few elements in it; where the draw
+converges (up to 30 deg at R 4 on 0.45 mm elements, about 1.2 t of arc) it scatters, and
+benchmarks/fe_draw.py reads the ends off the FMU instead: the free length at which the FMU gives
+the draw's springback.
 """
 
 from __future__ import annotations
