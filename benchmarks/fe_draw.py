@@ -47,8 +47,8 @@ DIES = {
 
 def samples() -> list[dict]:
     """Per die (height direction R 4 and 8 mm, width direction R 4 mm) the draws that converge
-    on the 0.45 mm mesh and on the coarse one, and at the reference die (h R 4) the guide without
-    its clearance."""
+    on the 0.45 mm mesh and on the coarse one; at the reference die (h R 4) the guide without
+    its clearance and smaller load increments."""
     out = []
     for (axis, radius), (angles, coarse) in DIES.items():
         sid = f"{axis}-R{radius:g}"
@@ -58,6 +58,10 @@ def samples() -> list[dict]:
             for t in coarse
         ]
     out += [_sample(f"h-R4-{t:g}-gap0", "h", 4.0, t, gap_mm=0.0) for t in DIES[("h", 4.0)][0]]
+    # the load increment's share: at most 1 and 0.5 deg of die per increment (5 % of 30 deg is
+    # 1.5 deg); at 0.5 deg the draw runs to 60 deg (45 deg stops at 98 %, 20 deg fails)
+    for t, step in ((30.0, 1.0), (30.0, 0.5), (60.0, 0.5)):
+        out.append(_sample(f"h-R4-{t:g}-s{step:g}", "h", 4.0, t, max_step_deg=step))
     return out
 
 
@@ -102,7 +106,13 @@ def pure_arcs(points: list[dict]) -> dict[str, float]:
 
 
 def _group(s: dict) -> tuple:
-    return (s["axis"], s["die_radius_mm"], s["gap_mm"], s["element_mm"])
+    return (
+        s["axis"],
+        s["die_radius_mm"],
+        s["gap_mm"],
+        s["element_mm"],
+        s.get("max_step_deg") or None,
+    )
 
 
 def pairs_in_angle(points: list[dict], draws: dict) -> dict[str, dict]:
@@ -152,6 +162,7 @@ def table(points: list[dict], draws: dict, arcs: dict, fmu: dict) -> list[dict]:
                 "bend_deg": s["bend_deg"],
                 "gap_mm": s["gap_mm"],
                 "element_mm": s["element_mm"],
+                "max_step_deg": s.get("max_step_deg"),
                 "arc_over_extent": rho * math.radians(s["bend_deg"]) / extent,
                 "draw_springback_deg": d["springback_deg"],
                 "loaded_angle_deg": d["loaded_angle_deg"],
@@ -185,13 +196,14 @@ def report(rows: list[dict]) -> None:
     seen: dict[tuple, list] = {}
     for r in rows:
         seen.setdefault(_group(r), []).append(r)
-    for (axis, radius, gap, mesh), sel in seen.items():
+    for (axis, radius, gap, mesh, step), sel in seen.items():
         fit = [r["free_length_fmu_mm"] for r in sel]
         err = [r["fmu_L0.5_vs_draw_pct"] for r in sel]
         angles = "/".join(f"{r['bend_deg']:g}" for r in sel)
         pairs = " ".join(f"{r['free_length_pair_mm']:.2f}" for r in sel[1:])
         print(
-            f"die {axis} R {radius:g}, gap {gap:g} mm, mesh {mesh:g} mm, {angles} deg: FMU free "
+            f"die {axis} R {radius:g}, gap {gap:g} mm, mesh {mesh:g} mm"
+            f"{'' if step is None else f', increments {step:g} deg'}, {angles} deg: FMU free "
             f"length matching the draw {min(fit):.2f} to {max(fit):.2f} mm (mean "
             f"{sum(fit) / len(fit):.2f}); FMU at 0.5 mm {min(err):+.1f} to {max(err):+.1f} %; "
             f"ends from neighbouring angles: {pairs} mm"
@@ -210,13 +222,15 @@ def plot(rows: list[dict], path: Path) -> None:
         groups.setdefault(_group(r), []).append(r)
     styles = {DRAW["element_mm"]: "o-", COARSE_MM: "s:"}
     dies = sorted({(k[0], k[1]) for k in groups})
-    for (axis, radius, gap, mesh), sel in groups.items():
+    for (axis, radius, gap, mesh, step), sel in groups.items():
         colour = f"C{dies.index((axis, radius))}"
         style = styles.get(mesh, "o-") if gap == DRAW["gap_mm"] else "^--"
+        style = "D-." if step is not None else style
         label = f"{axis} R {radius:g}, gap {gap:g}, mesh {mesh:g}"
+        label += "" if step is None else f", inc {step:g} deg"
         ang = [r["bend_deg"] for r in sel]
         a.plot(ang, [r["draw_springback_deg"] for r in sel], style, color=colour, label=label)
-        if gap == DRAW["gap_mm"] and mesh == DRAW["element_mm"]:
+        if gap == DRAW["gap_mm"] and mesh == DRAW["element_mm"] and step is None:
             a.plot(ang, [r["fmu_L0.5_deg"] for r in sel], "x", color=colour, ms=8)
         x = [r["arc_over_extent"] for r in sel]
         b.plot(x, [r["free_length_fmu_mm"] for r in sel], style, color=colour, label=label)

@@ -45,9 +45,17 @@ class PureBendTask:
 class DrawTask:
     """Callable task: sample -> a 2-D rotary draw result (models.fe.draw2d); sample keys as a
     pure bend's (wire, die_radius_mm, bend_deg, axis) plus optional element, element_mm,
-    across_elements, gap_mm, clamp_mm."""
+    across_elements, gap_mm, clamp_mm, wiper, max_step_deg."""
 
-    OPTIONS = ("element", "element_mm", "across_elements", "gap_mm", "clamp_mm", "wiper")
+    OPTIONS = (
+        "element",
+        "element_mm",
+        "across_elements",
+        "gap_mm",
+        "clamp_mm",
+        "wiper",
+        "max_step_deg",
+    )
 
     def __init__(self, timeout_s: float = 3600):
         self.timeout_s = timeout_s

@@ -23,9 +23,9 @@ times the arc: what the FMU computes with a free length 0) and the effective fre
 the straight-wire length that, bent by the recovered curvature dk of the arc, recovers what the
 ends add: the quantity the FMU's ``free_length_mm`` stands for. That split of one run needs an arc
 well beyond the ends' reach (the extent t) and more than a few elements in it; where the draw
-converges (up to 30 deg at R 4 on 0.45 mm elements, about 1.2 t of arc) it scatters, and
+converges (30 deg at R 4 on 0.45 mm elements, 60 deg in increments of 0.5 deg) it scatters, and
 benchmarks/fe_draw.py reads the ends off the FMU instead: the free length at which the FMU gives
-the draw's springback.
+the draw's springback. Past 10 deg that springback still moves with the load increment (README).
 """
 
 from __future__ import annotations
@@ -49,7 +49,7 @@ PENALTY_PER_E = 0.1  # 1 E chattered at the tangent point (cutbacks at 7 to 26 %
 #: rigid facets: degrees of die arc per facet, mm of straight face per facet
 DIE_FACET_DEG = 1.5
 FACE_FACET_MM = 0.25
-MAX_INCREMENT = 0.05  # of the load step
+MAX_INCREMENT = 0.05  # of the load step (max_step_deg caps it in degrees of die)
 
 
 def strip_mesh(x_mm: np.ndarray, y_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict]:
@@ -254,6 +254,7 @@ def draw2d_deck(
     across_elements: int,
     gap_mm: float,
     wiper: bool = True,
+    max_step_deg: float | None = None,
 ) -> tuple[str, dict]:
     """The ccx deck of the 2-D rotary draw and what the reader needs (the strip mesh)."""
     p = draw_parts(
@@ -302,17 +303,24 @@ def draw2d_deck(
     fixed = ["NDIE, 1, 3", "NPLATE, 1, 3", f"{ref}, 1, 3", f"{ref + 1}, 1, 2", "PSTRAIN, 3, 3"]
     lines += ["*BOUNDARY", *(fixed if slab else [f[:-1] + "2" for f in fixed[:4]])]
     theta = math.radians(bend_deg)
-    lines += _steps(ref + 1, theta)
+    lines += _steps(ref + 1, theta, max_step_deg)
     ids = {"nodes": p["nodes"], "centre": p["centre"], "theta": theta}
     return "\n".join(lines) + "\n", {**ids, "elements": len(p["quads"])}
 
 
-def _steps(rot_node: int, theta_rad: float) -> list[str]:
+def _steps(rot_node: int, theta_rad: float, max_step_deg: float | None = None) -> list[str]:
     """Load: the clamp turns by theta; unload: the tools let go (the contact pairs removed:
     springback opens the bend away from the die, and a pressure die backed off chattered on
     the separating tail), the clamp holds its angle."""
     out = ["*NODE PRINT, NSET=NWIRE, FREQUENCY=100000", "U"]
-    lines = ["*STEP, NLGEOM, INC=20000", "*STATIC", f"0.005, 1.0, 1e-8, {MAX_INCREMENT}"]
+    most = MAX_INCREMENT
+    if max_step_deg is not None:
+        most = min(most, max_step_deg / math.degrees(theta_rad))
+    lines = [
+        "*STEP, NLGEOM, INC=20000",
+        "*STATIC",
+        f"{min(0.005, most):.6g}, 1.0, 1e-8, {most:.6g}",
+    ]
     lines += ["*BOUNDARY", f"{rot_node}, 3, 3, {theta_rad:.12g}", *out, "*END STEP"]
     lines += ["*STEP, NLGEOM, INC=20000", "*STATIC", "0.1, 1.0, 1e-8, 0.25"]
     for pair in ("WIN, DIE", "WOUT, PLATE"):
@@ -407,12 +415,15 @@ def rotary_draw_2d(
     across_elements: int = 8,
     gap_mm: float = 0.02,
     wiper: bool = True,
+    max_step_deg: float | None = None,
     work_dir: Path | None = None,
     timeout_s: float = 3600,
 ) -> dict:
     """One 2-D rotary draw bend (module docstring). element: CPE8 / CPE8R (plane strain, a wide
     section) or CPS8 / CPS8R (plane stress, a narrow one); the rest of the mesh and the guide's
-    gap as named. Returns springback_deg, arc_springback_deg, free_length_mm, the loaded and
+    gap as named; max_step_deg: the most degrees of die per load increment (None: 5 % of the
+    load; 30 deg and beyond stall at the tangent point in 5 % increments, run at 0.5 deg: 60 deg
+    at R 4). Returns springback_deg, arc_springback_deg, free_length_mm, the loaded and
     final angles between the legs, the loaded radius of the arc's centerline, the run's time.
     FeError when ccx does not converge."""
     if axis not in AXES:
@@ -430,6 +441,7 @@ def rotary_draw_2d(
         across_elements=across_elements,
         gap_mm=gap_mm,
         wiper=wiper,
+        max_step_deg=max_step_deg,
     )
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="fe-draw2d-") as tmp:

@@ -188,3 +188,22 @@ def test_a_drawn_bend_wraps_the_die_and_springs_back_about_as_the_beam_says(fmu_
         arc = bender.bend_part([{"bend_deg": 20.0, "die_radius_mm": 4.0, "axis": "h"}])[0]
     assert 0.8 * arc["springback_deg"] < res["springback_deg"] < 1.6 * arc["springback_deg"]
     assert res["final_angle_deg"] < res["loaded_angle_deg"]  # unloading opens the bend
+
+
+def test_a_2d_draw_caps_its_load_increments_in_degrees_of_die():
+    """max_step_deg bounds the die's turn per increment (the long draws need it); by default the
+    increment is 5 % of the load whatever the angle."""
+    from models.fe.draw2d import draw2d_deck, draw_geometry
+
+    def most(bend_deg, step):
+        geo = draw_geometry(Wire(), 4.0, bend_deg, "h")
+        text, _ = draw2d_deck(
+            Wire(), geo, bend_deg, "C3D8I", clamp_mm=3.0, element_mm=0.45,
+            across_elements=8, gap_mm=0.02, max_step_deg=step,
+        )  # fmt: skip
+        static = text.splitlines()[text.splitlines().index("*STATIC") + 1]
+        return float(static.split(",")[3])
+
+    assert most(60.0, None) == pytest.approx(0.05)
+    assert most(60.0, 0.5) == pytest.approx(0.5 / 60.0)
+    assert most(5.0, 0.5) == pytest.approx(0.05)  # a short draw keeps its 5 %
