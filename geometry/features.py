@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from geometry.bent_section import section_figures
+from geometry.bent_section import bend_stations, section_figures
 from geometry.centerline import WireCenterline
 from geometry.elements import Bend, Element, Straight, Torsion, fit_line_robust
 from geometry.errors import ScanError
@@ -76,7 +76,9 @@ def straight_lines(cl: WireCenterline, regs: list[Region]) -> list[Line]:
     return lines
 
 
-def fillet_fit(pts2: np.ndarray, p2: np.ndarray, u2: np.ndarray) -> tuple[float, float, float]:
+def fillet_fit(
+    pts2: np.ndarray, p2: np.ndarray, u2: np.ndarray, shifted: bool = False
+) -> tuple[float, float, float]:
     """Fillet (line - circular arc - line) between line 1 = the x axis (travel +x) and line 2
     (through p2 (2,), direction u2 (2,) unit), turning left (toward +y).
 
@@ -86,6 +88,13 @@ def fillet_fit(pts2: np.ndarray, p2: np.ndarray, u2: np.ndarray) -> tuple[float,
     distance, s1 from the arc). pts2: (m, 2) mm, the bend's points. Returns (s1, rho, rho's
     standard error), mm. A shallow bend's radius is ill-determined: the arc departs from the
     lines' corner by rho (1 / cos(theta / 2) - 1), 0.4 % of rho at 10 deg.
+
+    shifted: the points' arc may sit off the fillet's circle by a radial offset (fitted, at
+    most ARC_SHIFT_MAX_MM, fading over BLEND_MM into the lines: :func:`_arc_shift`), for a bend
+    whose centerline is placed from one face of the pair in its plane: the section thins in
+    its plane, so that centerline steps by half the thinning across the arc and not along the
+    lines, and a fillet held to both would turn the step into a radius change 1 / (1 /
+    cos(theta / 2) - 1) times larger (28 times at 30 deg).
     """
     n2 = np.array([-u2[1], u2[0]])
     den = 1.0 - n2[1]
@@ -103,11 +112,20 @@ def fillet_fit(pts2: np.ndarray, p2: np.ndarray, u2: np.ndarray) -> tuple[float,
         t2 = c - rho * n2
         p = pts2
         before = p[:, 0] <= s1
-        after = (p - t2) @ u2 >= 0.0
-        d_arc = np.abs(np.linalg.norm(p - c, axis=1) - rho)
-        d1 = np.abs(p[:, 1])
-        d2 = np.abs((p - p2) @ n2)
-        d = np.where(before, d1, np.where(after, d2, d_arc))
+        past2 = (p - t2) @ u2
+        after = past2 >= 0.0
+        # signed offsets from the fillet, outward (away from its center) positive
+        off = np.where(
+            before, -p[:, 1], np.where(after, -((p - p2) @ n2), np.linalg.norm(p - c, axis=1) - rho)
+        )
+        if shifted:  # the share of the arc's shift each point carries
+            carry = np.where(
+                before,
+                np.clip(1.0 - (s1 - p[:, 0]) / BLEND_MM, 0.0, 1.0),
+                np.where(after, np.clip(1.0 - past2 / BLEND_MM, 0.0, 1.0), 1.0),
+            )
+            off = off - _arc_shift(off, carry) * carry
+        d = np.abs(off)
         return float(np.sum(np.minimum(d, 0.2) ** 2))
 
     # s1 where rho is positive and below 300 mm, searched on a grid, then refined
@@ -131,16 +149,58 @@ def fillet_fit(pts2: np.ndarray, p2: np.ndarray, u2: np.ndarray) -> tuple[float,
     return s1, rho_of(s1), abs(n2[0] / den) * se_s1
 
 
+#: how far the arc may sit off the fillet's circle, mm (see _arc_shift)
+ARC_SHIFT_MAX_MM = 0.05
+#: over how much of the lines a bend's section change fades out, mm
+BLEND_MM = 1.0
+
+
+def _arc_shift(off: np.ndarray, carry: np.ndarray) -> float:
+    """The radial offset (mm, outward) of the arc from the fillet's circle that fits the points'
+    signed offsets off (k,) mm, each carrying carry (k,) of it: a bend's section thins in its
+    plane and, seen from one side, its center moves by half of that across the arc (fading
+    into the straights), not along the lines; a fillet held tangent to the lines would turn that
+    step into a radius change many times larger."""
+    clipped = np.clip(off, -0.2, 0.2)
+    den = float(np.sum(carry * carry))
+    if den < 1.0:
+        return 0.0
+    return float(np.clip(np.sum(carry * clipped) / den, -ARC_SHIFT_MAX_MM, ARC_SHIFT_MAX_MM))
+
+
+#: a bend's centerline counts as placed from one face when this share of its stations sees one
+#: face of the pair in its plane only
+ONE_SIDED_SHARE = 0.5
+
+
+def one_sided_in_plane(cl: WireCenterline, arc_in_mm: float, arc_out_mm: float, axis: str) -> bool:
+    """Whether the bend between arc_in_mm and arc_out_mm along cl (bent in direction axis, "h"
+    or "w") was seen from one face of the pair in its plane (the flats of an h bend, the
+    flanks of a w bend) at ONE_SIDED_SHARE of its stations or more: then its centerline there
+    is that face moved in by the straights' half size, off by half the bend's thinning."""
+    if cl.stations is None:
+        return False
+    st = bend_stations(cl, arc_in_mm, arc_out_mm, 1.0)
+    st = st[cl.stations.valid[st]]
+    if len(st) == 0:
+        return False
+    pair = 1 if axis == "h" else 0
+    return bool(np.mean(cl.stations.sides_seen[st, pair] < 2) >= ONE_SIDED_SHARE)
+
+
 def _nearest_arc(cl: WireCenterline, p: np.ndarray) -> float:
     """Arc position (mm) of p (3,) projected on the centerline (nearest sample + along t)."""
     i = int(np.argmin(np.linalg.norm(cl.points_mm - p, axis=1)))
     return float(cl.arc_mm[i] + np.dot(p - cl.points_mm[i], cl.tangents[i]))
 
 
-def _bend(cl: WireCenterline, r: Region, l1: Line, l2: Line, sel: np.ndarray) -> dict[str, Any]:
+def _bend(
+    cl: WireCenterline, r: Region, l1: Line, l2: Line, sel: np.ndarray, shifted: bool = False
+) -> dict[str, Any]:
     """Angle, fillet, axis and curvature integral of one bend between lines l1 and l2.
 
-    sel: sample indices of the bend's points for the fillet fit (with some straight each side).
+    sel: sample indices of the bend's points for the fillet fit (with some straight each side);
+    shifted: the fillet's arc may sit off its circle (:func:`fillet_fit`).
     """
     pts = cl.points_mm
     d1, d2 = l1.direction, l2.direction
@@ -168,7 +228,7 @@ def _bend(cl: WireCenterline, r: Region, l1: Line, l2: Line, sel: np.ndarray) ->
     theta = math.atan2(float(u2[1]), float(u2[0]))
     if theta < 0:  # a U bend measured a hair past 180 deg
         theta += 2.0 * math.pi
-    s1, rho, rho_se = fillet_fit(pts2, p2, u2)
+    s1, rho, rho_se = fillet_fit(pts2, p2, u2, shifted)
     n2 = np.array([-u2[1], u2[0]])
     center = origin + s1 * d1 + rho * ey
     t_in = origin + s1 * d1
@@ -258,7 +318,10 @@ def elements(cl: WireCenterline, regs: list[Region]) -> tuple[list[Element], dic
         a0 = _nearest_arc(cl, bend_info[k]["t_in"]) - FILLET_SIDE_MM
         a1 = _nearest_arc(cl, bend_info[k]["t_out"]) + FILLET_SIDE_MM
         sel = np.flatnonzero((s >= a0) & (s <= a1))
-        info2.append(_bend(cl, r, lines[k], lines[k + 1], sel))
+        shifted = one_sided_in_plane(
+            cl, a0 + FILLET_SIDE_MM, a1 - FILLET_SIDE_MM, bend_info[k]["axis"]
+        )
+        info2.append(_bend(cl, r, lines[k], lines[k + 1], sel, shifted))
     bend_info = info2
     # rotations between consecutive bend planes, about the straight between them
     for k, bi in enumerate(bend_info):
