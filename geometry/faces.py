@@ -133,18 +133,21 @@ def _face_turn(
     return np.clip(turn, -0.15, 0.15)
 
 
-#: stations whose offsets pool into a one-sided station's size, mm of wire
+#: stations whose offsets pool into a one-sided station's size, mm of wire, and how many of
+#: them must see both faces of the pair
 WINDOW_MM = 3.0
+MIN_POOLED = 3
 
 
 def _running_nanmedian(values: np.ndarray, spacing_mm: float) -> np.ndarray:
     """values (n,) of consecutive stations spacing_mm apart (NaN: none) as a running median over
-    WINDOW_MM, NaN where the window holds none (keeps a step such as a stripped end's)."""
+    WINDOW_MM, NaN where the window holds fewer than MIN_POOLED (keeps a step such as a stripped
+    end's; one station that takes a hole's rim or a seam's lip for a face sets no size)."""
     half = max(int(round(0.5 * WINDOW_MM / spacing_mm)), 1)
     pad = np.pad(values, half, mode="constant", constant_values=np.nan)
     windows = np.lib.stride_tricks.sliding_window_view(pad, 2 * half + 1)
     out = np.full(len(values), np.nan)
-    ok = np.isfinite(windows).any(axis=1)
+    ok = np.isfinite(windows).sum(axis=1) >= min(MIN_POOLED, len(values))
     if ok.any():
         out[ok] = np.nanmedian(windows[ok], axis=1)
     return out
