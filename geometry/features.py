@@ -89,12 +89,14 @@ def fillet_fit(
     standard error), mm. A shallow bend's radius is ill-determined: the arc departs from the
     lines' corner by rho (1 / cos(theta / 2) - 1), 0.4 % of rho at 10 deg.
 
-    shifted: the points' arc may sit off the fillet's circle by a radial offset (fitted, at
+    shifted: the points' arc may also sit off the fillet's circle by a radial offset (fitted, at
     most ARC_SHIFT_MAX_MM, fading over BLEND_MM into the lines: :func:`_arc_shift`), for a bend
     whose centerline is placed from one face of the pair in its plane: the section thins in
     its plane, so that centerline steps by half the thinning across the arc and not along the
     lines, and a fillet held to both would turn the step into a radius change 1 / (1 /
-    cos(theta / 2) - 1) times larger (28 times at 30 deg).
+    cos(theta / 2) - 1) times larger (28 times at 30 deg). The offset is kept only where it
+    pays its way (the cost falls by SHIFT_GAIN times the residual variance): a free offset
+    makes a short arc's radius less certain.
     """
     n2 = np.array([-u2[1], u2[0]])
     den = 1.0 - n2[1]
@@ -103,6 +105,31 @@ def fillet_fit(
 
     def rho_of(s1: float) -> float:
         return (n2[0] * s1 - float(n2 @ p2)) / den
+
+    held = _fillet_cost(pts2, p2, u2, rho_of, False)
+    s1, c_held = _minimize_s1(held, pts2, rho_of)
+    cost = held
+    if shifted:
+        free = _fillet_cost(pts2, p2, u2, rho_of, True)
+        s1_free, c_free = _minimize_s1(free, pts2, rho_of)
+        var = c_free / max(len(pts2) - 3, 1)
+        if c_held - c_free > SHIFT_GAIN * var:
+            s1, cost = s1_free, free
+    # standard error from the cost's curvature at the minimum (residual variance per point)
+    h = 1e-3
+    c0, cp, cm = cost(s1), cost(s1 + h), cost(s1 - h)
+    curv = (cp - 2.0 * c0 + cm) / (h * h)
+    var = c0 / max(len(pts2) - 1, 1)
+    se_s1 = math.sqrt(2.0 * var / curv) if curv > 0 else float("inf")
+    return s1, rho_of(s1), abs(n2[0] / den) * se_s1
+
+
+def _fillet_cost(
+    pts2: np.ndarray, p2: np.ndarray, u2: np.ndarray, rho_of: Any, shifted: bool
+) -> Any:
+    """The truncated quadratic cost (mm^2) of the fillet at tangent point s1 for the points
+    pts2 (m, 2) mm (see :func:`fillet_fit`), as a function of s1."""
+    n2 = np.array([-u2[1], u2[0]])
 
     def cost(s1: float) -> float:
         rho = rho_of(s1)
@@ -125,10 +152,14 @@ def fillet_fit(
                 np.where(after, np.clip(1.0 - past2 / BLEND_MM, 0.0, 1.0), 1.0),
             )
             off = off - _arc_shift(off, carry) * carry
-        d = np.abs(off)
-        return float(np.sum(np.minimum(d, 0.2) ** 2))
+        return float(np.sum(np.minimum(np.abs(off), 0.2) ** 2))
 
-    # s1 where rho is positive and below 300 mm, searched on a grid, then refined
+    return cost
+
+
+def _minimize_s1(cost: Any, pts2: np.ndarray, rho_of: Any) -> tuple[float, float]:
+    """The tangent point s1 (mm) where rho is positive and below 300 mm that minimizes cost,
+    searched on a grid, then refined; returns (s1, its cost)."""
     lo_x, hi_x = float(pts2[:, 0].min()) - 20.0, float(pts2[:, 0].max()) + 20.0
     grid = np.linspace(lo_x, hi_x, 60)
     for _ in range(2):  # coarse, then finer around the best
@@ -140,19 +171,15 @@ def fillet_fit(
     lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
     res = minimize_scalar(cost, bounds=(lo, hi), method="bounded", options={"xatol": 1e-6})
     s1 = float(res.x)
-    # standard error from the cost's curvature at the minimum (residual variance per point)
-    h = 1e-3
-    c0, cp, cm = cost(s1), cost(s1 + h), cost(s1 - h)
-    curv = (cp - 2.0 * c0 + cm) / (h * h)
-    var = c0 / max(len(pts2) - 1, 1)
-    se_s1 = math.sqrt(2.0 * var / curv) if curv > 0 else float("inf")
-    return s1, rho_of(s1), abs(n2[0] / den) * se_s1
+    return s1, cost(s1)
 
 
 #: how far the arc may sit off the fillet's circle, mm (see _arc_shift)
 ARC_SHIFT_MAX_MM = 0.05
 #: over how much of the lines a bend's section change fades out, mm
 BLEND_MM = 1.0
+#: the fall of the fillet's cost, in residual variances, that a free arc offset must bring
+SHIFT_GAIN = 9.0
 
 
 def _arc_shift(off: np.ndarray, carry: np.ndarray) -> float:
