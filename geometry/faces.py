@@ -26,12 +26,14 @@ def by_faces(
     reference: tuple[float, float, float],
     c: Cuts,
     flats_untapered: np.ndarray | None = None,
+    pooled: int = 1,
 ) -> tuple[np.ndarray, Distance, np.ndarray]:
     """Turn each station's frame along the faces its bend does not taper, then move its
     center to where its faces place it (:func:`_face_turn`, :func:`_face_centers`; fit changed
     in place; reference: the straights' section (hw, hh, r) mm; flats_untapered (n,) bool: the
     bend turns about the width axis, None: the pair with the smaller taper prior). Only faces
-    seen along at least half of them count (sides (n, 4): a rim of a hole is no face).
+    seen along at least half of them count (sides (n, 4): a rim of a hole is no face); pooled:
+    how many stations seen whole lend a one-sided one its size (:func:`_face_centers`).
     Returns the points q (m, 2) mm in the new frames, their distances to the keystones (the
     untapered pair's taper now 0) and faces (n, 2) seen per pair."""
     r = reference[2]
@@ -50,7 +52,9 @@ def by_faces(
     # only the pair a bend tapers leans: its faces' positions come from their own regression
     leaning = np.stack([flats_untapered, ~flats_untapered], 1) & bent[:, None]
     at, seen, tilt = face_positions(dist, c.sec, fit.shape, np.abs(dist.sd) < 0.06, q, leaning)
-    offset, half, faces = _face_centers(at, seen & sides, tilt, fit.shape, reference, c, bent)
+    offset, half, faces = _face_centers(
+        at, seen & sides, tilt, fit.shape, reference, c, bent, pooled
+    )
     cs, sn = np.cos(fit.theta), np.sin(fit.theta)
     fit.center = fit.center + np.stack(
         [cs * offset[:, 0] - sn * offset[:, 1], sn * offset[:, 0] + cs * offset[:, 1]], axis=1
@@ -67,6 +71,7 @@ def _face_centers(
     reference: tuple[float, float, float],
     c: Cuts,
     bent: np.ndarray,
+    pooled: int = 1,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Each station's center by its faces (at, seen, tilt (n, 4): :func:`face_positions`;
     shape (n, 4) the fitted keystones): (offset (n, 2) mm from its origin, half sizes (n, 2) mm
@@ -77,7 +82,8 @@ def _face_centers(
     that face moved in by the half
     size, which is the reference's plus the offset the same pair shows where it is seen whole
     nearby, else the other pair's in a straight (a coating stripped or thicker goes all round;
-    a running median over WINDOW_MM of stations), or the reference's alone. None: 0 (the
+    a running median over WINDOW_MM of the stations, pooled of them at least), or the
+    reference's alone. None: 0 (the
     model's center). A face is taken where it crosses the other pair's mid line, as the faces
     lean (a keystone's flanks do): two rounds."""
     ref = np.array(reference[:2])
@@ -90,9 +96,11 @@ def _face_centers(
     # straight (a bend changes its across side's width alone: the keystone's mean narrowing
     # says nothing of the side in its plane)
     grown = np.where(faces == 2, size - ref, np.nan)
-    same = np.stack([_running_nanmedian(grown[:, k], c.spacing_mm) for k in (0, 1)], 1)
+    same = np.stack([_running_nanmedian(grown[:, k], c.spacing_mm, pooled) for k in (0, 1)], 1)
     straight = np.where(bent[:, None], np.nan, grown)
-    other = np.stack([_running_nanmedian(straight[:, 1 - k], c.spacing_mm) for k in (0, 1)], 1)
+    other = np.stack(
+        [_running_nanmedian(straight[:, 1 - k], c.spacing_mm, pooled) for k in (0, 1)], 1
+    )
     half = ref + np.nan_to_num(np.where(np.isfinite(same), same, other))
     offset = np.zeros((len(at), 2))
     for _ in range(2):
@@ -133,21 +141,23 @@ def _face_turn(
     return np.clip(turn, -0.15, 0.15)
 
 
-#: stations whose offsets pool into a one-sided station's size, mm of wire, and how many of
-#: them must see both faces of the pair
+#: stations whose offsets pool into a one-sided station's size, mm of wire, and (in the last
+#: pass) how many of them must see both faces of the pair: one station that takes a hole's rim
+#: or a seam's lip for a face sets no size there (earlier passes take any one: their course
+#: is refined again, and a tight bend seen from one side may hold a single such station)
 WINDOW_MM = 3.0
 MIN_POOLED = 3
 
 
-def _running_nanmedian(values: np.ndarray, spacing_mm: float) -> np.ndarray:
+def _running_nanmedian(values: np.ndarray, spacing_mm: float, min_count: int = 1) -> np.ndarray:
     """values (n,) of consecutive stations spacing_mm apart (NaN: none) as a running median over
-    WINDOW_MM, NaN where the window holds fewer than MIN_POOLED (keeps a step such as a stripped
-    end's; one station that takes a hole's rim or a seam's lip for a face sets no size)."""
+    WINDOW_MM, NaN where the window holds fewer than min_count (keeps a step such as a stripped
+    end's)."""
     half = max(int(round(0.5 * WINDOW_MM / spacing_mm)), 1)
     pad = np.pad(values, half, mode="constant", constant_values=np.nan)
     windows = np.lib.stride_tricks.sliding_window_view(pad, 2 * half + 1)
     out = np.full(len(values), np.nan)
-    ok = np.isfinite(windows).sum(axis=1) >= min(MIN_POOLED, len(values))
+    ok = np.isfinite(windows).sum(axis=1) >= min(min_count, len(values))
     if ok.any():
         out[ok] = np.nanmedian(windows[ok], axis=1)
     return out

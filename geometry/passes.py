@@ -22,7 +22,7 @@ from scipy.spatial import cKDTree
 
 from geometry.cuts import Cuts
 from geometry.errors import ScanError
-from geometry.faces import by_faces
+from geometry.faces import MIN_POOLED, by_faces
 from geometry.keystone import (
     Coverage,
     Keystones,
@@ -82,13 +82,14 @@ class Carry:
 @dataclass
 class Start:
     """Where a section pass starts: the stations' poses and shapes, the reference section, the
-    Tukey clips (mm) of its Gauss-Newton steps, and whether the pass refits the edge radius
-    (not from the boxes: the first poses are too rough for it)."""
+    Tukey clips (mm) of its Gauss-Newton steps, whether the pass refits the edge radius
+    (not from the boxes: the first poses are too rough for it) and whether it is the last."""
 
     stations: Keystones
     reference: Section
     clips_mm: tuple[float, ...]
     fit_radius: bool = True
+    last: bool = False
 
 
 @dataclass
@@ -208,7 +209,7 @@ def next_start(c: Cuts, carry: Carry, final: bool) -> Start:
     j = cKDTree(carry.cut_samples).query(c.samples, k=1)[1]
     theta0 = c.angles_of(carry.cut_a_w[j])
     zero = Keystones(np.zeros((c.n_sec, 2)), theta0, carry.cut_shape[j], np.zeros(0), np.zeros(0))
-    return Start(zero, carry.reference, FINAL_CLIPS if final else NEXT_CLIPS)
+    return Start(zero, carry.reference, FINAL_CLIPS if final else NEXT_CLIPS, last=final)
 
 
 def _prior(section: Section) -> np.ndarray:
@@ -236,7 +237,8 @@ def section_pass(
     # the frame and center by the faces (mid-width between the flanks, mid-height between the
     # flats), not by the edges' arcs
     h_bend = _h_bend(turning, c.width_axes(fit.theta), c.t, c.spacing_mm)
-    q, dist, faces = by_faces(fit, q, dist, cov.sides, sd, s.reference, c, h_bend)
+    pooled = MIN_POOLED if s.last else 1
+    q, dist, faces = by_faces(fit, q, dist, cov.sides, sd, s.reference, c, h_bend, pooled)
     inlier = np.abs(dist.sd) < 0.06
     # a station that sees no face across one of its axes, nor a face along it bounded by both
     # of its arcs, cannot place its center there
