@@ -113,7 +113,8 @@ def run_case(case: str, law: str, identify: bool, args: argparse.Namespace) -> R
     from hairpin_watch.demo import make_design
     from hairpin_watch.design import load_design
     from hairpin_watch.program import NEXT_NAME
-    from plant_fmu.cell import VirtualCell, read_truth
+    from plant_fmu.cell import VirtualCell
+    from plant_fmu.truth import read_truth
     from plant_fmu.world import load_world
 
     t0 = time.perf_counter()

@@ -26,8 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
+from hairpin_watch.demo_reads import control_deviation, rejected_scans, rejects_note, scan_errors
 from hairpin_watch.demoreport import RunTruth, WireResult, plot_convergence, truth_by_run
 from hairpin_watch.errors import UserError
 from hairpin_watch.program import run_file_name
@@ -148,49 +147,18 @@ def hairpin_cmd(argv: list[str], timeout_s: float = 120.0) -> subprocess.Complet
 
 # ---------------------------------------------------------------------------------------------
 # one wire
-def scan_errors(cell_dir: Path, part: str | None = None) -> np.ndarray:
-    """(parts, bends) deg: the angles the geometry model measured on each accepted scan, in the
-    order it reported them (not the mirror average a symmetric part's control uses), minus what
-    the scanned part showed (the FMU's final angle, plus the world's error of a bad scan),
-    matched by file name: the geometry model's error. A scan of a symmetric part does not say
-    which end it starts at; its error is taken in the direction closer to the truth. ``part``:
-    the scans of that part type only."""
-    from hairpin_watch.journal import Journal
-    from plant_fmu.cell import read_truth
-
-    truth = {
-        r["file"]: np.asarray(r["final_angle_deg"]) + np.asarray(r.get("scan_error_deg") or 0.0)
-        for r in read_truth(cell_dir)
-    }
-    errors = []
-    with Journal(Path(cell_dir) / "journal.sqlite", read_only=True) as journal:
-        for row in journal.scans(status="accepted"):
-            features = json.loads(row["features"] or "{}")
-            scanned = features.get("as_scanned_deg")
-            if row["name"] not in truth or scanned is None or part not in (None, row["design"]):
-                continue
-            shown, scanned = truth[row["name"]], np.asarray(scanned)
-            ways = {"forward": [scanned], "reverse": [scanned[::-1]]}
-            candidates = ways.get(features.get("direction"), [scanned, scanned[::-1]])
-            errors.append(min((c - shown for c in candidates), key=lambda e: np.abs(e).max()))
-    return np.array(errors)
-
-
-def control_deviation(program: dict[str, Any]) -> list[float] | None:
-    """The mean deviation per bend a program was made from (None for a model-based run 0)."""
-    control = program.get("control") or []
-    values = [c.get("deviation_deg") for c in control]
-    if not values or any(v is None for v in values):
-        return None
-    return [float(v) for v in values]
-
-
 def wait_for_program(
-    cell_dir: Path, run: int, children: list[Child], timeout_s: float, part: str | None = None
+    cell_dir: Path,
+    run: int,
+    children: list[Child],
+    timeout_s: float,
+    part: str | None = None,
+    replaces_rejected: bool = False,
 ) -> dict[str, Any]:
     """Wait until the daemon has written ``params/run-<run>.json`` (``params/<part>/...`` for a
     part type of a cell of several); a dead child or the timeout raise UserError naming what
-    happened."""
+    happened, and so does a rejected scan unless the cell ``replaces_rejected`` (bends one more
+    part for it: the virtual cell of one part type does)."""
     path = program_path(cell_dir, run, part)
     start = time.monotonic()
     while True:
@@ -199,7 +167,7 @@ def wait_for_program(
                 return json.loads(path.read_text(encoding="utf-8"))
             except json.JSONDecodeError:  # never expected (atomic writes); read again
                 pass
-        rejected = sorted((Path(cell_dir) / "rejected").glob("*.error.json"))
+        rejected = [] if replaces_rejected else sorted(rejected_scans(cell_dir))
         if rejected:  # the cell makes exactly parts_per_run parts: this run can never complete
             try:
                 reason = json.loads(rejected[0].read_text(encoding="utf-8")).get("reason")
@@ -298,7 +266,7 @@ def run_wire(
     from hairpin_watch.demo_cells import enable_opcua
     from hairpin_watch.design import load_design
     from hairpin_watch.tolerance import tolerances
-    from plant_fmu.cell import read_truth
+    from plant_fmu.truth import read_truth
     from plant_fmu.world import load_world
 
     cell_dir = folder / f"cell-{label}"
@@ -331,16 +299,19 @@ def run_wire(
     try:
         for child in children:
             child.start()
-        wait_for_program(cell_dir, 0, children, run_timeout_s)
+        wait_for_program(cell_dir, 0, children, run_timeout_s, replaces_rejected=True)
         t_run = time.monotonic()
         for run in range(1, runs + 1):
-            program = wait_for_program(cell_dir, run, children, run_timeout_s)
+            program = wait_for_program(
+                cell_dir, run, children, run_timeout_s, replaces_rejected=True
+            )
             measured = control_deviation(program)
             if measured is None:
                 raise UserError(f"program run {run} of {cell_dir} has no measured deviation")
             result.measured_deviation_deg[run - 1] = measured
             result.truth = truth_by_run(read_truth(cell_dir), tol_deg)
             line = run_line(label, run - 1, measured, result.truth.get(run - 1))
+            line += rejects_note(cell_dir, run - 1)
             progress(f"{line} [{time.monotonic() - t_run:.1f} s]")
             t_run = time.monotonic()
     finally:

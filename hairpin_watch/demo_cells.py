@@ -17,6 +17,7 @@ import tomllib
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from hairpin_watch import demo_reads
 from hairpin_watch.demoreport import WireResult, truth_by_run
 
 REPO_DESIGNS = Path(__file__).resolve().parent.parent / "samples" / "designs"
@@ -110,7 +111,7 @@ def run_part_types(
         for child in reversed(children):
             child.stop()
     for result in results:
-        result.scan_error_deg = demo.scan_errors(cell_dir, result.part)
+        result.scan_error_deg = demo_reads.scan_errors(cell_dir, result.part)
     _own_recordings(cell_dir, results)
     return results
 
@@ -146,10 +147,10 @@ def _score_run(cell_dir, result, run, children, timeout_s, tol_deg) -> None:
     """Wait for the part type's program ``run`` and score run ``run - 1`` on the truth."""
     from hairpin_watch import demo
     from hairpin_watch.errors import UserError
-    from plant_fmu.cell import read_truth
+    from plant_fmu.truth import read_truth
 
     program = demo.wait_for_program(cell_dir, run, children, timeout_s, result.part)
-    measured = demo.control_deviation(program)
+    measured = demo_reads.control_deviation(program)
     if measured is None:
         raise UserError(f"program {result.part} run {run} has no measured deviation")
     result.measured_deviation_deg[run - 1] = measured

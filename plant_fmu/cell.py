@@ -35,6 +35,7 @@ from plant_fmu import variables
 from plant_fmu.errors import PlantError
 from plant_fmu.program import machine_operations, read_program
 from plant_fmu.scanning import DEFAULT_PROFILE
+from plant_fmu.truth import TRUTH_FILE, part_index, truth_record
 from plant_fmu.world import PartPlan, World, load_world, machine_settings, plan_part
 
 if TYPE_CHECKING:
@@ -43,7 +44,8 @@ if TYPE_CHECKING:
 #: Keys of the wire spec the FMU knows (conductor sizes, coating, material).
 WIRE_KEYS = tuple(variables.WIRE_KEYS)
 PROGRAM_FILE = "next.json"
-TRUTH_FILE = "virtual-cell.jsonl"
+REJECTED_DIR = "rejected"  # where the daemon moves a scan it cannot take (NAME.error.json beside)
+MAX_REPLACED = 6  # per run: more rejected scans than that is a broken scanner, not a loop
 
 
 # ---------------------------------------------------------------------------------------------
@@ -146,50 +148,11 @@ def scanned_elements(
     return out
 
 
-def truth_record(
-    elements: list[dict[str, Any]],
-    program: dict[str, Any],
-    plan: PartPlan,
-    results: list[dict[str, float]],
-    world: str,
-    scan_seed: int,
-) -> dict[str, Any]:
-    """One line of ``virtual-cell.jsonl``: what the machine really bent (``final_angle_deg``,
-    ``deviation_deg`` = final - reference, per bend) and what the world did to the part."""
-    reference = [e["angle_deg"] for e in elements if e["kind"] == "B"]
-    return {
-        "run": plan.run,
-        "part": plan.part,
-        "part_index": part_index(plan.run, plan.part),
-        "scan_seed": scan_seed,
-        "world": world,
-        "batch": plan.batch,
-        "wire": plan.wire,
-        "parts_bent": plan.parts_bent,
-        "misload_deg": list(plan.misload_deg),
-        "scan_error_deg": list(plan.scan_error_deg),
-        "bend_deg": [op["bend_deg"] for op in program["operations"]],
-        "reference_deg": reference,
-        "loaded_angle_deg": [r["loaded_angle_deg"] for r in results],
-        "final_angle_deg": [r["final_angle_deg"] for r in results],
-        "final_radius_mm": [r["final_radius_mm"] for r in results],
-        "springback_deg": [r["springback_deg"] for r in results],
-        "part_youngs_modulus_gpa": results[0].get("part_youngs_modulus_gpa") if results else None,
-        "part_swift_k_mpa": results[0].get("part_swift_k_mpa") if results else None,
-        "deviation_deg": [r["final_angle_deg"] - w for r, w in zip(results, reference)],
-    }
-
-
 def scan_seed(seed: int, run: int, part: int) -> int:
     """A scanner seed distinct per (cell seed, run, part), reproducible."""
     return int(
         np.random.SeedSequence([int(seed), int(run), int(part), 0x5CA7]).generate_state(1)[0]
     )
-
-
-def part_index(run: int, part: int) -> int:
-    """The FMU's part index (selects the part scatter): distinct per run and part."""
-    return int(run) * 1000 + int(part)
 
 
 def scan_bytes(
@@ -272,6 +235,8 @@ class VirtualCell:
         if self.parts_per_run < 1:
             raise PlantError("virtual cell: parts_per_run must be at least 1")
         self._bender: Bender | None = None
+        self._open_run: tuple[dict[str, Any], list[dict[str, Any]]] | None = None
+        self._replaced: set[str] = set()  # scan files a replacement part was made for
         self.timings_s: dict[str, float] = {"bend": 0.0, "scan": 0.0, "write": 0.0}
 
     # -- the machine ----------------------------------------------------------------------
@@ -365,13 +330,45 @@ class VirtualCell:
         return f"{self.part_name}_run-{run}_{part}.stl"
 
     def make_run(self, program: dict[str, Any]) -> list[dict[str, Any]]:
-        """Bend, scan and deliver the run's ``parts_per_run`` parts into ``inbox/``."""
+        """Bend, scan and deliver the run's ``parts_per_run`` parts into ``inbox/``. While the
+        cell then waits for the next program, a scan of this run the daemon rejects is replaced
+        by another part (:meth:`replace_rejected`), as an operator would bend one more."""
         records = []
         for part in range(self.parts_per_run):
             if self.should_stop():
                 break
             records.append(self.deliver_part(program, part))
+        self._open_run = (program, records)
         return records
+
+    def replace_rejected(self) -> int:
+        """For each scan of the open run that the daemon moved to ``rejected/`` (its
+        ``NAME.error.json``), bend, scan and deliver one more part of the run (the next part
+        number) and log why. Returns the number delivered now; raises PlantError when a run
+        has needed more than MAX_REPLACED (a broken scanner, not a loop)."""
+        if self._open_run is None:
+            return 0
+        program, records = self._open_run
+        rejected = self.cell_dir / REJECTED_DIR
+        delivered = 0
+        for record in list(records):
+            name = record["file"]
+            marker = rejected / f"{name}.error.json"
+            if name in self._replaced or not marker.exists():
+                continue
+            self._replaced.add(name)
+            if len(self._replaced & {r["file"] for r in records}) > MAX_REPLACED:
+                raise PlantError(
+                    f"virtual cell: run {program['run']}: more than {MAX_REPLACED} scans rejected"
+                )
+            part = 1 + max(int(r["part"]) for r in records)
+            records.append(self.deliver_part(program, part))
+            delivered += 1
+            self.log(
+                f"run {program['run']}: the daemon rejected {name} "
+                f"({_reason(marker)}); part {part} bent to replace it"
+            )
+        return delivered
 
     def deliver_part(self, program: dict[str, Any], part: int) -> dict[str, Any]:
         """Bend and scan part ``part`` of the program's run, write the scan into ``inbox/`` and
@@ -404,6 +401,7 @@ class VirtualCell:
             )
             if program is not None and (after_run is None or program["run"] > after_run):
                 return program
+            self.replace_rejected()
             if timeout_s and time.monotonic() - start > timeout_s:
                 wanted = "a program" if after_run is None else f"the program after run {after_run}"
                 raise PlantError(
@@ -453,20 +451,10 @@ class VirtualCell:
         return f" ({'; '.join(notes)})" if notes else ""
 
 
-def read_truth(cell_dir: Path) -> list[dict[str, Any]]:
-    """The virtual cell's truth records of a cell folder (one per part made)."""
-    path = Path(cell_dir) / TRUTH_FILE
-    if not path.exists():
-        return []
-    return [json.loads(line) for line in path.read_text(encoding="utf-8").splitlines() if line]
-
-
-def true_mean_deviation(cell_dir: Path, design: str | None = None) -> dict[int, np.ndarray]:
-    """Per run: the mean over its parts of the true deviation (FMU final angle - reference) of
-    each bend, deg (``design``: of that part type only, in a cell of several)."""
-    by_run: dict[int, list] = {}
-    for record in read_truth(cell_dir):
-        if design is not None and record.get("design", design) != design:
-            continue
-        by_run.setdefault(record["run"], []).append(record["deviation_deg"])
-    return {run: np.mean(devs, axis=0) for run, devs in sorted(by_run.items())}
+def _reason(marker: Path) -> str:
+    """The daemon's one-line reason in a ``rejected/NAME.error.json`` (or where to look)."""
+    try:
+        reason = json.loads(marker.read_text(encoding="utf-8")).get("reason")
+    except (OSError, json.JSONDecodeError, AttributeError):
+        reason = None
+    return str(reason) if reason else f"see {marker}"

@@ -139,7 +139,8 @@ def run_scenario(
     from hairpin_watch.design import load_design
     from hairpin_watch.machine_model import FILE_NAME
     from hairpin_watch.process_model import load_metamodel
-    from plant_fmu.cell import VirtualCell, read_truth
+    from plant_fmu.cell import VirtualCell
+    from plant_fmu.truth import read_truth
     from plant_fmu.world import load_world
 
     metamodel = load_metamodel()

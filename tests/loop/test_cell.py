@@ -17,7 +17,7 @@ import trimesh
 
 from hairpin_watch import demo
 from hairpin_watch.design import load_design
-from plant_fmu.cell import part_index, read_truth
+from plant_fmu.truth import part_index, read_truth
 
 PARTS = 2
 

@@ -130,7 +130,8 @@ def test_write_progressively_writes_all_bytes_in_chunks(tmp_path):
 
 
 def test_a_bad_scan_shows_one_bend_off_and_the_truth_keeps_what_was_bent():
-    from plant_fmu.cell import scanned_elements, truth_record
+    from plant_fmu.cell import scanned_elements
+    from plant_fmu.truth import truth_record
     from plant_fmu.world import PartPlan
 
     elements = [
@@ -197,3 +198,46 @@ def test_a_part_made_right_is_the_same_part_without_the_worlds_events(tmp_path, 
     lost = np.array(right["final_angle_deg"]) - np.array(made["final_angle_deg"])
     assert lost[0] == lost[2] == 0.0 and 0.75 < lost[1] < 0.8  # the misload's arc, sprung back
     assert data != right_data
+
+
+def test_the_cell_bends_one_more_part_for_each_scan_the_daemon_rejects(tmp_path, fmu_path):
+    """A scan moved to rejected/ (the daemon's NAME.error.json beside it) is answered once with
+    the next part of the run, logged with the daemon's reason; too many in one run is an error."""
+    from hairpin_watch.demo import PAPER_DESIGN
+    from hairpin_watch.design import load_design
+    from hairpin_watch.program import operations
+    from plant_fmu.cell import MAX_REPLACED, VirtualCell
+    from plant_fmu.errors import PlantError
+    from plant_fmu.truth import read_truth
+
+    design = load_design(PAPER_DESIGN)
+    program = {"run": 0, "operations": operations(design, [61.9, 61.9, 61.9])}
+    lines: list[str] = []
+    cell = VirtualCell(
+        tmp_path,
+        design.elements,
+        {**design.wire, **design.material},
+        parts_per_run=2,
+        scanner_profile="ideal",
+        fmu_path=fmu_path,
+        chunk_delay_s=0.0,
+        log=lines.append,
+    )
+    rejected = tmp_path / "rejected"
+    with cell:
+        records = cell.make_run(program)
+        assert cell.replace_rejected() == 0  # nothing rejected yet
+        rejected.mkdir()
+        (rejected / f"{records[1]['file']}.error.json").write_text(
+            json.dumps({"reason": "bend 2: 16 % of its section seen, 30 % needed"})
+        )
+        assert cell.replace_rejected() == 1
+        assert cell.replace_rejected() == 0  # answered once
+        assert [r["part"] for r in read_truth(tmp_path)] == [0, 1, 2]
+        assert (tmp_path / "inbox" / cell.file_name(0, 2)).exists()
+        assert "rejected part_run-0_1.stl (bend 2: 16 % of its section seen" in lines[-1]
+        with pytest.raises(PlantError, match=f"more than {MAX_REPLACED} scans rejected"):
+            for _ in range(MAX_REPLACED + 1):
+                newest = cell.file_name(0, max(r["part"] for r in records))
+                (rejected / f"{newest}.error.json").write_text("{}")
+                cell.replace_rejected()

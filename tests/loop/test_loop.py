@@ -20,7 +20,7 @@ from hairpin_watch.demoreport import truth_by_run
 from hairpin_watch.design import load_design
 from hairpin_watch.journal import Journal
 from hairpin_watch.processor import ScanProcessor
-from plant_fmu.cell import read_truth
+from plant_fmu.truth import read_truth
 from plant_fmu.world import WORLDS_DIR
 
 RUNS = 8

@@ -37,7 +37,7 @@ def test_spatial_part_converges_in_the_realistic_world(tmp_path):
     for run in range(1, RUNS):
         assert np.max(np.abs(truth[run])) <= 0.07, run
     # part by part: what is out of tolerance is a misload or a near miss of the scatter
-    from plant_fmu.cell import read_truth
+    from plant_fmu.truth import read_truth
 
     for record in read_truth(result.cell_dir):
         worst = np.max(np.abs(record["deviation_deg"]))

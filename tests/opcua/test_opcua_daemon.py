@@ -17,9 +17,9 @@ from pathlib import Path
 
 from hairpin_watch.cellfolder import cell_status, create_cell
 from hairpin_watch.opcua_handoff import read_status
-from plant_fmu.cell import read_truth
 from plant_fmu.opcua_machine import JobBook
 from plant_fmu.opcua_security import provision_pair
+from plant_fmu.truth import read_truth
 
 REPO = Path(__file__).resolve().parents[2]
 PAPER = REPO / "samples" / "designs" / "paper_3x60.json"
