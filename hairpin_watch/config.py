@@ -105,10 +105,12 @@ COMMENTS: dict[str, str] = {
     "dead_band_deg counts as 0. change_threshold: the CUSUM change detector's threshold in\n"
     "standard deviations (0: none); a change gets a full correction.\n"
     "identify_batch: estimate the batch's E and K and a machine offset through the\n"
-    "metamodel when a run starts and at a change, and plan with them. Outliers: a part with a\n"
-    "bend more than outlier_sigma robust spreads (1.4826 MAD over the run, at least\n"
+    "metamodel when a run starts and at a change, and plan with them. Outliers: a bend of a\n"
+    "part more than outlier_sigma robust spreads (1.4826 MAD over the run, at least\n"
     "repeatability_deg, the scanner's repeatability) or outlier_deg from the run's median is\n"
-    "left out of the mean. A scan with a deviation above max_deviation_deg is rejected.\n"
+    "left out of that bend's mean; the part's other bends count, and the bend left out is\n"
+    "taken as their part's fit (the part's offset on its other bends plus the bend's mean).\n"
+    "A scan with a deviation above max_deviation_deg is rejected.\n"
     'symmetric_parts: for a design that reads the same from both ends, "average" the\n'
     "mirror bends (a scan cannot tell its first bend from its last), or trust the order\n"
     'the geometry model reports ("as-scanned": only with a fixture that always holds\n'

@@ -32,7 +32,7 @@ def program_issued(run: int, document: dict[str, Any], events: Sequence[str]) ->
     """A program made from ``run``'s parts: the parts left out of the mean, the controller's
     ``events`` (changes detected, batch estimates), the alarms, the program itself."""
     left_out = [
-        ("WARN", f"run {run}: part {s['name']} left out of the mean ({s['reason']})", run)
+        ("WARN", f"run {run}: part {s['name']} left out ({s['reason']})", run)
         for s in document["scans"]
         if s["left_out"]
     ]

@@ -75,18 +75,45 @@ def loop(settings: Settings, offset_per_run, runs: int, reference=(60.0, 45.0)):
 
 
 # ------------------------------------------------------------------------- run statistics
-def test_a_misload_and_a_bad_scan_are_left_out_with_their_reason():
+def test_a_misload_and_a_bad_scan_leave_out_their_bends_and_the_other_bends_count():
     rng = np.random.default_rng(3)
-    dev = -0.05 + rng.normal(0, 0.02, (6, 3))
+    part_effect = rng.normal(0.0, 0.02, (6, 1))  # the wire's E and K part to part: every bend
+    right = np.array([-0.05, -0.02, -0.06]) + part_effect + rng.normal(0.0, 0.003, (6, 3))
+    dev = right.copy()
     dev[2, 1] += 0.8  # misload: one bend
     dev[4, 0] += 1.5  # a bad scan, mirror-averaged onto two bends
     dev[4, 2] += 1.5
     stats = runstats.run_statistics(dev, floor_deg=0.02, limit_sigma=5.0, max_deg=0.3)
     assert stats.left_out.tolist() == [False, False, True, False, True, False]
-    assert stats.reasons[2].startswith("BOP 2 is +0.7") and stats.reasons[0] is None
-    np.testing.assert_allclose(stats.mean_deg, dev[[0, 1, 3, 5]].mean(axis=0))
-    sd = dev[[0, 1, 3, 5]].std(axis=0, ddof=1)
-    np.testing.assert_allclose(stats.stderr_deg, np.maximum(sd, 0.02) / 2)
+    assert stats.bends_out is not None
+    assert stats.bends_out[2].tolist() == [False, True, False]
+    assert stats.bends_out[4].tolist() == [True, False, True]
+    assert stats.reasons[2].startswith("BOP 2 is +0.8") and stats.reasons[0] is None
+    assert "that bend's mean" in stats.reasons[2] and "BOP 3" in stats.reasons[4]
+    # a left-out bend counts as its part's fit (the part effect from its other bends): the mean
+    # is within the residual of the parts' made right, leaving whole parts out is not
+    error = np.abs(stats.mean_deg - right.mean(axis=0))
+    whole_parts = np.abs(right[[0, 1, 3, 5]].mean(axis=0) - right.mean(axis=0))
+    assert error.max() < 0.002 < whole_parts.max()
+    assert np.all(stats.stderr_deg >= 0.02 / np.sqrt(6))
+
+
+def test_without_a_bend_left_out_the_mean_is_the_plain_one():
+    rng = np.random.default_rng(4)
+    dev = -0.05 + rng.normal(0.0, 0.03, (6, 3))
+    stats = runstats.run_statistics(dev, floor_deg=0.02, limit_sigma=5.0, max_deg=0.3)
+    assert not stats.left_out.any()
+    np.testing.assert_allclose(stats.mean_deg, dev.mean(axis=0))
+    sd = dev.std(axis=0, ddof=1)
+    np.testing.assert_allclose(stats.stderr_deg, np.maximum(sd, 0.02) / np.sqrt(6))
+
+
+def test_a_part_with_every_bend_left_out_does_not_count():
+    dev = np.array([[0.01, 0.0], [-0.01, 0.01], [0.0, -0.01], [0.02, 0.0], [0.9, 0.8], [0.0, 0.0]])
+    stats = runstats.run_statistics(dev, floor_deg=0.02, limit_sigma=5.0, max_deg=0.3)
+    assert stats.left_out.tolist() == [False] * 4 + [True, False]
+    np.testing.assert_allclose(stats.mean_deg, dev[[0, 1, 2, 3, 5]].mean(axis=0))
+    assert stats.reasons[4] is not None and "other bends" not in stats.reasons[4]
 
 
 def test_outliers_need_three_parts_and_never_take_all():
