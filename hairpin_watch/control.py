@@ -27,11 +27,13 @@ inverse was exact. The laws (cell.toml ``control.law``):
 The EWMAs' estimates start as Holt's do: the first run measured sets a = z, the second (dewma)
 a = z and D = e; the gains then fall as 1/k (a running mean) until they reach level_gain and
 drift_gain. From the second run on a per-bend change detector (:mod:`hairpin_watch.changes`,
-CUSUM on e / sd(e)) answers a detected change with a full correction in one run: a = z, the
-CUSUM restarts. The drift is the machine's (die wear, warm-up) and a new batch does not change
-it, so it is kept (both of the kalman law's drifts): in the realistic world resetting it too
-doubled the deviation in the run after a batch change (0.06 against 0.03 deg, in the fast
-stand-in of the loop the law was tuned with) for nothing. A
+CUSUM on e / sd(e); sd(e) from the run mean's standard error, for the kalman law the filter's
+own innovation sd, sqrt(P_level + se^2), which in the second run holds the drifts' prior: a
+drift no one could know after one run is no change) answers a detected change with a full
+correction in one run: a = z, the CUSUM restarts. The drift is the machine's (die wear, warm-up)
+and a new batch does not change it, so it is kept (both of the kalman law's drifts): in the
+realistic world resetting it too doubled the deviation in the run after a batch change (0.06
+against 0.03 deg, in the fast stand-in of the loop the law was tuned with) for nothing. A
 bend whose die angle would leave the metamodel's validity goes to the bound (clipped, with an
 alarm): its offset keeps being measured, so nothing winds up. Pure functions: numpy in, numpy
 out; the inverse comes in as a callable.
@@ -243,7 +245,11 @@ def update(
     law = settings.law
     prediction = predicted_offset(state, law)
     e = np.where(seen, z - prediction, np.nan)
-    sigma = innovation_sigma(se)
+    if law == "kalman":  # the filter's own innovation sd: its prediction's variance and se^2
+        _, predicted_cov = kalman_predicted(state, se, settings)
+        sigma = np.sqrt(predicted_cov[:, 0, 0] + np.where(np.isfinite(se), se, 0.0) ** 2)
+    else:
+        sigma = innovation_sigma(se)
     unknown = state.fresh == 0  # nothing measured yet: no prediction to judge a change by
     if detected is not None:
         up, down = detected.state.cusum_up, detected.state.cusum_down
@@ -300,6 +306,21 @@ def ewma_estimate(
     return level, drift, weight
 
 
+def kalman_predicted(
+    state: State, stderr_deg: np.ndarray, settings: Settings
+) -> tuple[np.ndarray, np.ndarray]:
+    """The kalman law's estimate one run ahead of ``state``: x (n, 3) and P (n, 3, 3) of [level,
+    drift, warm-up]. A bend measured before without a covariance (a state of another law) gets
+    the prior around its estimate, its level's variance from this run's standard errors (n,)."""
+    se = np.where(np.isfinite(stderr_deg), stderr_deg, 0.0)
+    x = np.stack([state.level_deg, state.drift_deg, state.warmup], axis=1)
+    _, p0 = kalman.prior(state.level_deg, se, settings.drift_sd_deg, settings.warmup_sd_deg)
+    known = state.cov[:, 0, 0] > 0
+    p = np.where(known[:, None, None], state.cov, p0)
+    q = np.array([settings.level_noise_deg**2, settings.drift_noise_deg**2, 0.0])
+    return kalman.predict(x, p, kalman.transition(settings.warmup_runs), q)
+
+
 def kalman_estimate(
     state: State,
     z: np.ndarray,
@@ -315,12 +336,7 @@ def kalman_estimate(
     estimate; weight: the level's gain."""
     seen = np.isfinite(z)
     se = np.where(np.isfinite(se), se, 0.0)
-    x = np.stack([state.level_deg, state.drift_deg, state.warmup], axis=1)
-    _, p0 = kalman.prior(state.level_deg, se, settings.drift_sd_deg, settings.warmup_sd_deg)
-    known = state.cov[:, 0, 0] > 0
-    p = np.where(known[:, None, None], state.cov, p0)
-    q = np.array([settings.level_noise_deg**2, settings.drift_noise_deg**2, 0.0])
-    xp, pp = kalman.predict(x, p, kalman.transition(settings.warmup_runs), q)
+    xp, pp = kalman_predicted(state, se, settings)
     xc, pc, k = kalman.correct(xp, pp, np.where(seen, xp[:, 0] + fed, np.nan), se)
     xr, pr = kalman.restart_level(xp, pp, z, se, changed)
     xs, ps = kalman.prior(np.where(seen, z, 0.0), se, settings.drift_sd_deg, settings.warmup_sd_deg)
