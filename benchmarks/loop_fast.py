@@ -13,6 +13,15 @@ state RMS over all loops (root mean square), per seed 0, 10 and 20 (over the cas
 seeds whose RMS over the cases is above 0.02 deg, and the worst run 1 and run after the batch
 change. Scored on the truth as benchmarks/loop.py (runs 3 on, without the change run and the one
 after; misloaded parts aside). About 2 s per seed and setting on a quiet machine.
+
+``--moves N``: also what each misload and bad scan cost against the same part made right (the
+part bent again without its misload, scanned with the same noise but without the world's scan
+error; the run's closing made again with it), the largest and the share above issue 10's
+bounds (0.02 / 0.01 deg), and the N worst events decomposed: the next prediction's change
+``dp = g_a e_a - g_r e_r = g_a (e_a - e_r) + (g_a - g_r) e_r`` into the change of the run mean
+(the innovation e, times the gain) and the change of the gain g (the next prediction's change
+per innovation: the filter's gains summed over level and drifts), with the standard errors
+and whether the change detector fired, either way.
 """
 
 from __future__ import annotations
@@ -33,9 +42,18 @@ SCAN_SD_DEG = 0.006
 CHANGE_RUN = 6
 
 
-def run_case(case: str, settings, seed: int, world: str, model_cache: dict, runs: int = 12):
+def run_case(
+    case: str,
+    settings,
+    seed: int,
+    world: str,
+    model_cache: dict,
+    runs: int = 12,
+    events: list | None = None,
+):
     """One case through the stand-in loop: per run the true mean deviation (n,) of the parts
-    bent right (misloads aside)."""
+    bent right (misloads aside). ``events``: a list to append each misload's and bad scan's
+    cost to (:func:`event_cost`)."""
     import loop
 
     from hairpin_watch import control
@@ -69,7 +87,7 @@ def run_case(case: str, settings, seed: int, world: str, model_cache: dict, runs
         ) as cell:
             for run in range(runs):
                 program = {"run": run, "operations": operations(design, last.bend_deg)}
-                measured, right = [], []
+                measured, right, made_right = [], [], {}
                 for part in range(cell.parts_per_run):
                     plan, results = cell.bend(program, part)
                     bent = np.array([r["final_angle_deg"] for r in results]) - reference
@@ -77,20 +95,88 @@ def run_case(case: str, settings, seed: int, world: str, model_cache: dict, runs
                         right.append(bent)
                     noise = rng.normal(0.0, SCAN_SD_DEG, len(reference))
                     measured.append(bent + np.array(plan.scan_error_deg) + noise)
+                    kind = "misload" if any(plan.misload_deg) else "bad scan"
+                    if events is not None and (any(plan.misload_deg) or any(plan.scan_error_deg)):
+                        _, clean = cell.bend(program, part, clean=True)
+                        made = np.array([r["final_angle_deg"] for r in clean]) - reference
+                        made_right[part] = (kind, made + noise)
                 truth.append(np.mean(right or measured, axis=0))
-                closed = close_run(
-                    np.array(measured),
-                    reference,
-                    last,
-                    settings=settings,
-                    outliers=Outliers(),
-                    model=model,
-                    identify_batch=False,
-                    run=run,
-                )
+
+                def closing(deviation_deg, last=last, run=run):
+                    return close_run(
+                        np.array(deviation_deg),
+                        reference,
+                        last,
+                        settings=settings,
+                        outliers=Outliers(),
+                        model=model,
+                        identify_batch=False,
+                        run=run,
+                    )
+
+                closed = closing(measured)
+                for part, (kind, made) in made_right.items():
+                    other = np.array(measured)
+                    other[part] = made
+                    cost = event_cost(closed, closing(other), last.state, settings)
+                    events.append({"case": case, "seed": seed, "run": run, "kind": kind, **cost})  # type: ignore[union-attr]
                 s = closed.step
                 last = LastProgram(s.target_deg, s.bend_deg, s.residual_deg, closed.state, s.inside)
     return np.array(truth)
+
+
+def event_cost(closed, right, state, settings) -> dict:
+    """What one event part cost: the closing with it (``closed``) against the closing with the
+    same part made right (``right``), both from the controller ``state``. On the bend whose die
+    angle moved most: the move (deg), the next prediction's change dp and its two terms (the
+    run mean's: g_a (e_a - e_r); the gain's: (g_a - g_r) e_r), the innovations e, the gains g,
+    the standard errors and the change calls (with the part / made right)."""
+    from hairpin_watch import control
+
+    move = np.abs(closed.step.bend_deg - right.step.bend_deg)
+    k = int(np.argmax(move))
+    seen = np.isfinite(closed.update.offset_deg)
+    se = np.where(seen, closed.stats.stderr_deg, np.nan)
+    # the next prediction if this run had measured what was predicted (no innovation)
+    still = control.update(
+        state, np.where(seen, control.predicted_offset(state, settings.law), np.nan), se, settings
+    )
+    base = control.predicted_offset(still.state, settings.law)[k]
+    out = {"bend": k, "move": float(move[k])}
+    for name, c in (("a", closed), ("r", right)):
+        e = float(c.update.innovation_deg[k])
+        dp = float(control.predicted_offset(c.state, settings.law)[k]) - base
+        out |= {f"e_{name}": e, f"g_{name}": dp / e if e else float("nan"), f"p_{name}": dp}
+        out |= {
+            f"se_{name}": float(c.stats.stderr_deg[k]),
+            f"change_{name}": bool(c.update.changed[k]),
+        }
+    out["dp"] = out["p_a"] - out["p_r"]
+    out["mean_term"] = out["g_a"] * (out["e_a"] - out["e_r"])
+    out["gain_term"] = (out["g_a"] - out["g_r"]) * out["e_r"]
+    return out
+
+
+def print_events(events: list[dict], worst: int) -> None:
+    """Per kind: how many, the largest move, the share beyond issue 10's bound, the worst."""
+    for kind, bound in (("misload", 0.02), ("bad scan", 0.01)):
+        chosen = sorted((e for e in events if e["kind"] == kind), key=lambda e: -e["move"])
+        if not chosen:
+            continue
+        moved = np.array([e["move"] for e in chosen])
+        print(
+            f"  {kind}: {len(chosen)} events, against the part made right: largest move "
+            f"{moved.max():.4f} deg, 90 % within {np.quantile(moved, 0.9):.4f}, above "
+            f"{bound} deg {np.mean(moved > bound):.0%}"
+        )
+        for e in chosen[:worst]:
+            print(
+                f"    seed {e['seed']:3d} {e['case']:<10} run {e['run']:2d} BOP {e['bend'] + 1}: "
+                f"move {e['move']:.4f}  dp {e['dp']:+.4f} = mean {e['mean_term']:+.4f} + gain "
+                f"{e['gain_term']:+.4f}  (e {e['e_a']:+.4f}/{e['e_r']:+.4f}, g {e['g_a']:.2f}/"
+                f"{e['g_r']:.2f}, se {e['se_a']:.4f}/{e['se_r']:.4f}, change "
+                f"{e['change_a']}/{e['change_r']}; with the part / made right)"
+            )
 
 
 def figures(truth: np.ndarray) -> tuple[float, float, float]:
@@ -112,6 +198,9 @@ def main() -> int:
     parser.add_argument("settings", nargs="+", help="law=kalman,warmup_sd_deg=0.05 ...")
     parser.add_argument("--seeds", type=int, default=30)
     parser.add_argument("--world", default="realistic")
+    parser.add_argument(
+        "--moves", type=int, default=None, help="the misloads' and bad scans' costs, N worst"
+    )
     args = parser.parse_args()
     warnings.filterwarnings("ignore", category=RuntimeWarning)
     cache: dict = {}
@@ -120,9 +209,11 @@ def main() -> int:
         law = values.pop("law", "kalman")
         settings = Settings(law=law, **{k: float(v) for k, v in values.items()})
         rms, run1, after, per_seed = [], [], [], []
+        events: list | None = None if args.moves is None else []
         for seed in range(0, 10 * args.seeds, 10):
             scores = [
-                figures(run_case(case, settings, seed, args.world, cache)) for case in loop.cases()
+                figures(run_case(case, settings, seed, args.world, cache, events=events))
+                for case in loop.cases()
             ]
             run1 += [s[0] for s in scores]
             rms += [s[1] for s in scores]
@@ -135,6 +226,8 @@ def main() -> int:
             f"  run 1 worst {max(run1):.3f}  after worst {max(after):.3f}",
             flush=True,
         )
+        if events is not None:
+            print_events(events, args.moves)
     return 0
 
 
