@@ -67,17 +67,44 @@ def _truth(result) -> np.ndarray:
     return np.array([result.truth[r].mean_deviation_deg for r in range(RUNS)])
 
 
-def _move_without(cell_dir, run: int, name: str) -> float:
-    """How far the next program's die angles move when scan ``name`` is taken out of run
-    ``run``'s closing (the daemon's own closing, made again from its journal)."""
+def _moves(cell_dir, world, run: int, part: int) -> tuple[float, float]:
+    """How far scan ``part`` of run ``run`` moved the next program's die angles: against the
+    closing without it, and against the closing with the same part made right instead (bent
+    again without its misload and scanned without its scan error, same scatter, wear, noise
+    and pose). The daemon's own closing, made again from its journal."""
+    from hairpin_watch.cellfolder import virtual_cell_setup
+    from plant_fmu.cell import VirtualCell
+    from plant_fmu.world import load_world
+
     config = load_config(cell_dir)
+    setup = virtual_cell_setup(cell_dir)
+    name = f"{setup['part_name']}_run-{run}_{part}.stl"
+    program = json.loads(demo.program_path(cell_dir, run).read_text())
+    wire = {**setup["wire"], **setup["material"]}
+    with VirtualCell(
+        cell_dir,
+        setup["elements"],
+        wire,
+        part_name=setup["part_name"],
+        seed=1,
+        world=load_world(str(world)),
+        log=lambda line: None,
+    ) as cell:  # the loop's cell: demo.run_wire's seed and world, the default scanner
+        data, _ = cell.make_part(program, part, clean=True)
+    made_right = cell_dir / f"right-{name}"
+    made_right.write_bytes(data)
     with Journal(config.journal_path, read_only=True) as journal:
         processor = ScanProcessor(config, load_design(config.design_path), journal)
         with_it = processor.reclose(run).step.bend_deg
         without = processor.reclose(run, [name]).step.bend_deg
+        right = processor.reclose(run, replaced={name: processor.deviation_of(made_right)})
+    made_right.unlink()
     program = json.loads(demo.program_path(cell_dir, run + 1).read_text())
     assert [op["bend_deg"] for op in program["operations"]] == pytest.approx(with_it, abs=1e-6)
-    return float(np.max(np.abs(with_it - without)))
+    return (
+        float(np.max(np.abs(with_it - without))),
+        float(np.max(np.abs(with_it - right.step.bend_deg))),
+    )
 
 
 def test_every_run_was_made_scanned_and_measured(loop):
@@ -120,16 +147,21 @@ def test_a_batch_change_is_detected_and_corrected_one_run_later(loop):
     assert "alarm: BOP 1: change detected" in log
 
 
-def test_misload_and_bad_scan_are_left_out_and_move_nothing(loop):
+def test_misload_and_bad_scan_are_left_out_and_cost_no_more_than_the_bounds(loop):
+    """Issue 10: a misload moves no die angle by more than 0.02 deg, a bad scan by more than
+    0.01, against the same part made right; the part's other bends count (its bend left out),
+    so the closing without the part moves by what they measured, not by the event."""
     result, _ = loop
     cell = result.cell_dir
-    misload = f"{load_design(cell / 'design.json').name}_run-{MISLOAD[0]}_{MISLOAD[1]}.stl"
-    bad = f"{load_design(cell / 'design.json').name}_run-{BAD_SCAN[0]}_{BAD_SCAN[1]}.stl"
-    for run, name, bound in ((MISLOAD[0], misload, 0.02), (BAD_SCAN[0], bad, 0.01)):
+    for (run, part), bound in ((MISLOAD, 0.02), (BAD_SCAN, 0.01)):
+        name = f"{load_design(cell / 'design.json').name}_run-{run}_{part}.stl"
         program = json.loads(demo.program_path(cell, run + 1).read_text())
         scans = {s["name"]: s for s in program["scans"]}
         assert scans[name]["left_out"] and "from the run's median" in scans[name]["reason"]
-        assert _move_without(cell, run, name) <= bound
+        assert "other bends count" in scans[name]["reason"]
+        without, against_right = _moves(cell, result.cell_dir.parent / "world.toml", run, part)
+        assert against_right <= bound, (name, against_right)
+        assert without <= 0.02, (name, without)
 
 
 def test_parts_in_tolerance_verdicts_and_no_oscillation(loop):
