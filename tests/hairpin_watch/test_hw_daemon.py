@@ -23,6 +23,7 @@ from hwkit import (
 
 from hairpin_watch.daemon import Daemon
 from hairpin_watch.program import validate_program
+from hairpin_watch.runstats import run_statistics
 
 ANGLE_TOL_DEG = 0.1  # geometry model vs the true bend angle of a synthetic scan
 
@@ -207,11 +208,18 @@ def test_parts_per_run_mean_outlier_and_run_names(tmp_path):
         assert d.process_file(late).program_run is None  # run 0 is closed: recorded only
     doc = programs(cell)[1]
     assert [s["left_out"] for s in doc["scans"]] == [False, False, False, True]
+    assert "BOP 2 is +" in doc["scans"][3]["reason"]
     rows = journal_rows(cell)
-    feats = [json.loads(r["features"]) for r in rows[:4]]
-    mean = np.mean([f["deviation_deg"] for f in feats[:3]], axis=0)
-    np.testing.assert_allclose([c["deviation_deg"] for c in doc["control"]], mean, atol=1e-6)
-    np.testing.assert_allclose(mean, sym(np.mean(parts[:3], axis=0)) - 60, atol=ANGLE_TOL_DEG)
+    dev = np.array([json.loads(r["features"])["deviation_deg"] for r in rows[:4]])
+    # p3's misread middle bend is left out of that bend's mean, its outer bends count
+    stats = run_statistics(dev, floor_deg=0.02, limit_sigma=5.0, max_deg=0.3)
+    assert stats.bends_out is not None and stats.bends_out[3].tolist() == [False, True, False]
+    mean = [c["deviation_deg"] for c in doc["control"]]
+    np.testing.assert_allclose(mean, stats.mean_deg, atol=1e-6)
+    np.testing.assert_allclose(np.array(mean)[[0, 2]], dev[:, [0, 2]].mean(axis=0), atol=1e-6)
+    truth = sym(np.mean(parts, axis=0)) - 60
+    np.testing.assert_allclose(np.array(mean)[[0, 2]], truth[[0, 2]], atol=ANGLE_TOL_DEG)
+    assert abs(mean[1] - (np.mean(parts[:3], axis=0)[1] - 60)) <= ANGLE_TOL_DEG
     assert [r["outlier"] for r in rows] == [0, 0, 0, 1, 0]
     assert rows[4]["status"] == "accepted" and rows[4]["run"] == 0
     assert "p3-run-000000.stl left out" in (cell / "hairpin-watch.log").read_text()
