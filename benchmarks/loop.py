@@ -25,9 +25,10 @@ not read it) is replaced by another part, as an operator would, and counted. Sco
   the batch-change run
 - misload / bad scan: the largest change of any bend's next die angle that a misloaded part / a
   bad scan caused, two ways: the program made from the run with the part against the one made
-  without it (left out: what the part did), and against the one made with the same part bent
-  and scanned right instead (same scatter, wear, scan noise and pose: what the event cost, the
-  information of one part included); the run's closing recomputed with the daemon's code
+  without it (what the part did: its bend left out, what its other bends measured), and against
+  the one made with the same part bent and scanned right instead (same scatter, wear, scan noise
+  and pose: what the event cost; issue 10's bounds are on this one); the run's closing
+  recomputed with the daemon's code
 - oscillation: the die angle's change between runs alternating in sign with growing size on a
   bend (three changes in a row)
 
@@ -294,10 +295,14 @@ def bounds_lines(worst: dict[str, float]) -> list[str]:
         ("steady-state rms within 0.02 deg (over the cases)", worst["rms"] <= BOUNDS["rms"]),
         ("  ... in every case", worst["rms_max"] <= BOUNDS["rms"]),
         ("back within 0.07 deg one run after the batch change", worst["after"] <= BOUNDS["after"]),
-        ("a misload moves no die angle by more than 0.02 deg (left out)", worst["misload"] <= 0.02),
-        ("  ... (against the part made right)", worst["misload_cost"] <= 0.02),
-        ("a bad scan moves no die angle by more than 0.01 deg (left out)", worst["bad"] <= 0.01),
-        ("  ... (against the part scanned right)", worst["bad_cost"] <= 0.01),
+        (
+            "a misload moves no die angle by more than 0.02 deg (against the part made right)",
+            worst["misload_cost"] <= BOUNDS["misload"],
+        ),
+        (
+            "a bad scan moves no die angle by more than 0.01 deg (against the part scanned right)",
+            worst["bad_cost"] <= BOUNDS["bad"],
+        ),
         ("95 % of the parts within +-0.1 deg", worst["share"] >= BOUNDS["share"]),
         ("no oscillation", worst["oscillation"] == 0),
     ]
