@@ -54,6 +54,14 @@ def controller_state(step: control.ControlStep, state: control.State) -> dict[st
     }
 
 
+def _left_out_bends(bends_out: Any, reason: str | None) -> dict[str, Any]:
+    """A program's scan entry's fields for a part with bends left out ((n,) bool): their BOPs
+    and the reason; none for a part kept whole."""
+    if reason is None:
+        return {}
+    return {"left_out_bops": [int(k) + 1 for k in np.flatnonzero(bends_out)], "reason": reason}
+
+
 @dataclass
 class NextProgram:
     """A program to issue: its document, the controller state behind it, its creation time."""
@@ -370,8 +378,10 @@ class ScanProcessor:
         stats, step = closed.stats, closed.step
         step.alarms = closed.alarms
         scans = [
-            {"name": n, "sha256": h, "left_out": bool(o), **({"reason": r} if r else {})}
-            for n, h, o, r in zip(names, shas, stats.left_out, stats.reasons)
+            {"name": n, "sha256": h, "left_out": bool(o), **_left_out_bends(bends, r)}
+            for n, h, o, bends, r in zip(
+                names, shas, stats.left_out, stats.bends_out, stats.reasons
+            )
         ]
         next_program = self._program(
             run + 1,

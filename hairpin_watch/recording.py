@@ -386,7 +386,7 @@ class Recorder:
                 continue
             rec.set_time("scan", sequence=part.scan_id)
             rec.set_time("run", sequence=part.run)
-            log_left_out(rec, part.errors)
+            log_left_out(rec, part.errors, entry.get("left_out_bops"))
             mesh = part.mesh(self.mesh_cell_mm)
             if mesh is not None:
                 log_mesh(rec, mesh)

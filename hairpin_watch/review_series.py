@@ -68,12 +68,16 @@ def log_scan_series(
                     rec.log(f"/section/{bop(k)}/{key}", rr.Scalars(float(bend[key])))
 
 
-def log_left_out(rec: Any, bend_error_deg: Sequence[float]) -> None:
-    """A part left out of its run's mean: a cross on every bend's deviation view (at its scan)."""
+def log_left_out(
+    rec: Any, bend_error_deg: Sequence[float], bops: Sequence[int] | None = None
+) -> None:
+    """A part with bends left out of their run's means: a cross on those bends' deviation views
+    (at its scan); ``bops`` the BOPs (1-based) left out (None: every bend, a program of before)."""
     import rerun as rr
 
     for k, error in enumerate(bend_error_deg):
-        rec.log(f"/deviation/{bop(k)}/left_out", rr.Scalars(float(error)))
+        if bops is None or k + 1 in bops:
+            rec.log(f"/deviation/{bop(k)}/left_out", rr.Scalars(float(error)))
 
 
 def program_table(document: Mapping[str, Any]) -> str:

@@ -42,7 +42,7 @@ class RunStats:
     spread_deg: np.ndarray  # (n,) robust sd of the parts (the outlier test's unit)
     left_out: np.ndarray  # (m,) bool: a bend of the part was left out
     reasons: list[str | None]  # (m,) why a part was left out
-    bends_out: np.ndarray | None = None  # (m, n) bool: which bends (None: those of left_out)
+    bends_out: np.ndarray  # (m, n) bool: which bends of which parts
 
     @property
     def kept(self) -> int:

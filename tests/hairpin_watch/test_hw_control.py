@@ -85,7 +85,6 @@ def test_a_misload_and_a_bad_scan_leave_out_their_bends_and_the_other_bends_coun
     dev[4, 2] += 1.5
     stats = runstats.run_statistics(dev, floor_deg=0.02, limit_sigma=5.0, max_deg=0.3)
     assert stats.left_out.tolist() == [False, False, True, False, True, False]
-    assert stats.bends_out is not None
     assert stats.bends_out[2].tolist() == [False, True, False]
     assert stats.bends_out[4].tolist() == [True, False, True]
     assert stats.reasons[2].startswith("BOP 2 is +0.8") and stats.reasons[0] is None

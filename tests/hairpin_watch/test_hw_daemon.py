@@ -208,12 +208,12 @@ def test_parts_per_run_mean_outlier_and_run_names(tmp_path):
         assert d.process_file(late).program_run is None  # run 0 is closed: recorded only
     doc = programs(cell)[1]
     assert [s["left_out"] for s in doc["scans"]] == [False, False, False, True]
-    assert "BOP 2 is +" in doc["scans"][3]["reason"]
+    assert "BOP 2 is +" in doc["scans"][3]["reason"] and doc["scans"][3]["left_out_bops"] == [2]
     rows = journal_rows(cell)
     dev = np.array([json.loads(r["features"])["deviation_deg"] for r in rows[:4]])
     # p3's misread middle bend is left out of that bend's mean, its outer bends count
     stats = run_statistics(dev, floor_deg=0.02, limit_sigma=5.0, max_deg=0.3)
-    assert stats.bends_out is not None and stats.bends_out[3].tolist() == [False, True, False]
+    assert stats.bends_out[3].tolist() == [False, True, False]
     mean = [c["deviation_deg"] for c in doc["control"]]
     np.testing.assert_allclose(mean, stats.mean_deg, atol=1e-6)
     np.testing.assert_allclose(np.array(mean)[[0, 2]], dev[:, [0, 2]].mean(axis=0), atol=1e-6)
