@@ -30,6 +30,7 @@ from hairpin_watch.demo_reads import control_deviation, rejected_scans, rejects_
 from hairpin_watch.demoreport import RunTruth, WireResult, plot_convergence, truth_by_run
 from hairpin_watch.errors import UserError
 from hairpin_watch.program import run_file_name
+from plant_fmu.cell import rejected_reason
 from plant_fmu.scanning import DEFAULT_PROFILE, profile
 
 REPO_SAMPLES = Path(__file__).resolve().parent.parent / "samples" / "designs"
@@ -169,13 +170,9 @@ def wait_for_program(
                 pass
         rejected = [] if replaces_rejected else sorted(rejected_scans(cell_dir))
         if rejected:  # the cell makes exactly parts_per_run parts: this run can never complete
-            try:
-                reason = json.loads(rejected[0].read_text(encoding="utf-8")).get("reason")
-            except (OSError, json.JSONDecodeError):
-                reason = None
             raise UserError(
                 f"the daemon rejected the virtual cell's scan "
-                f"{rejected[0].name[: -len('.error.json')]}: {reason or 'see ' + str(rejected[0])}"
+                f"{rejected[0].name[: -len('.error.json')]}: {rejected_reason(rejected[0])}"
             )
         for child in children:
             code = child.proc.poll() if child.proc else None

@@ -10,6 +10,8 @@ from typing import Any
 
 import numpy as np
 
+from plant_fmu.cell import rejected_reason
+
 
 def scan_errors(cell_dir: Path, part: str | None = None) -> np.ndarray:
     """(parts, bends) deg: the angles the geometry model measured on each accepted scan, in the
@@ -60,9 +62,5 @@ def rejects_note(cell_dir: Path, run: int) -> str:
     found = rejected_scans(cell_dir, run)
     if not found:
         return ""
-    try:
-        reason = json.loads(found[0].read_text(encoding="utf-8")).get("reason")
-    except (OSError, json.JSONDecodeError, AttributeError):
-        reason = None
     many = "scan" if len(found) == 1 else "scans"
-    return f"; {len(found)} {many} rejected and replaced ({reason or found[0]})"
+    return f"; {len(found)} {many} rejected and replaced ({rejected_reason(found[0])})"

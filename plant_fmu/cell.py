@@ -366,7 +366,7 @@ class VirtualCell:
             delivered += 1
             self.log(
                 f"run {program['run']}: the daemon rejected {name} "
-                f"({_reason(marker)}); part {part} bent to replace it"
+                f"({rejected_reason(marker)}); part {part} bent to replace it"
             )
         return delivered
 
@@ -451,7 +451,7 @@ class VirtualCell:
         return f" ({'; '.join(notes)})" if notes else ""
 
 
-def _reason(marker: Path) -> str:
+def rejected_reason(marker: Path) -> str:
     """The daemon's one-line reason in a ``rejected/NAME.error.json`` (or where to look)."""
     try:
         reason = json.loads(marker.read_text(encoding="utf-8")).get("reason")
