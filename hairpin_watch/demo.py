@@ -236,7 +236,8 @@ def _children(
     logs = folder / "logs"
     daemon = Child("daemon", ["watch", str(cell_dir)], logs / f"daemon-{label}.log")
     argv = ["cell", str(cell_dir), "--runs", str(runs), "--seed", str(seed), "--world", world]
-    argv += ["--timeout", str(run_timeout_s)] + (["--opcua", opcua_url] if opcua_url else [])
+    argv += ["--timeout", str(run_timeout_s), "--linger", str(run_timeout_s)]
+    argv += ["--opcua", opcua_url] if opcua_url else []
     for change in batch_changes:
         argv += ["--batch-change", change]
     return [daemon, Child("virtual cell", argv, logs / f"cell-{label}.log")]

@@ -410,9 +410,12 @@ class VirtualCell:
             time.sleep(self.poll_s)
         return None
 
-    def run(self, runs: int | None = None, timeout_s: float | None = None) -> int:
+    def run(
+        self, runs: int | None = None, timeout_s: float | None = None, linger_s: float = 0.0
+    ) -> int:
         """Make ``runs`` runs (forever when None), each with the newest program; returns the
-        number of runs made."""
+        number of runs made. ``linger_s``: after the last run, keep answering the scans the
+        daemon rejects until it has closed the run (its next program) or for at most that long."""
         done = 0
         last_run: int | None = None
         while runs is None or done < runs:
@@ -432,7 +435,17 @@ class VirtualCell:
             )
             last_run = run
             done += 1
+        if linger_s > 0 and last_run is not None and runs is not None and done == runs:
+            self._linger(last_run, linger_s)
         return done
+
+    def _linger(self, last_run: int, linger_s: float) -> None:
+        """Wait up to ``linger_s`` for the daemon to close ``last_run`` (replacing its rejected
+        scans meanwhile); not closing in time is no error: the cell's runs are made."""
+        try:
+            self.wait_program(last_run, linger_s)
+        except PlantError:
+            self.log(f"the daemon did not close run {last_run} within {linger_s:g} s")
 
     def _run_note(self, run: int, records: list[dict[str, Any]]) -> str:
         """What the world did in this run, for the run's log line ("" when nothing)."""

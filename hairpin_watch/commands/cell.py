@@ -94,6 +94,14 @@ def add_parser(subparsers) -> None:
         metavar="S",
         help="give up when no new program comes within S seconds (default: wait)",
     )
+    p.add_argument(
+        "--linger",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="with --runs: after the last run, bend a replacement for each scan the daemon "
+        "rejects until it closes the run, at most S seconds (default 0: exit at once)",
+    )
     _add_line_options(p)
     p.set_defaults(func=run)
 
@@ -186,7 +194,7 @@ def run(args) -> int:
             log(f"machine serving {server.url}")
         if len(cells) == 1:
             with cells[0] as cell:
-                done = [cell.run(args.runs, timeout_s=args.timeout)]
+                done = [cell.run(args.runs, timeout_s=args.timeout, linger_s=args.linger)]
         else:
             with PartSequence(cells, order, log=log, should_stop=lambda: stop["flag"]) as seq:
                 done = seq.run(args.runs, timeout_s=args.timeout)
