@@ -205,24 +205,31 @@ def fit_poses_from_boxes(
 def box_poses(
     uv: np.ndarray, sec: np.ndarray, n_sec: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Minimum-area bounding box of every section (first guess, before the ideal section).
+    """The bounding box of every section that its contour lies on (first guess, before the
+    ideal section).
 
-    The box angle is searched coarse (5 deg) then fine (0.5 deg); a rounded rectangle's
-    minimum-area box is aligned with its axes, also when it is nearly square (where principal
-    axes are ill-defined). Returns (center (n_sec, 2) mm, theta (n_sec,) rad of the longer box
-    side, extent (n_sec, 2) mm (longer, shorter), count (n_sec,) int).
+    The box angle is searched coarse (5 deg) then fine (0.5 deg) for the bounding box whose
+    sides the points lie closest to (mean distance to the nearest side). A whole rounded
+    rectangle's minimum-area box is the same box, but a section seen from one side (one flat
+    and one flank, an L) has a minimum-area box along its hypotenuse as well (the same area
+    for a right triangle): on that box's sides lie three points, on the aligned box's all.
+    Returns (center (n_sec, 2) mm, theta (n_sec,) rad of the longer box side, extent
+    (n_sec, 2) mm (longer, shorter), count (n_sec,) int).
     """
     cnt = np.bincount(sec, minlength=n_sec)
     order = np.argsort(sec, kind="stable")
     u, v, ss = uv[order, 0], uv[order, 1], sec[order]
     starts = np.flatnonzero(np.r_[True, ss[1:] != ss[:-1]]) if len(ss) else np.zeros(0, int)
     ids = ss[starts]
+    ss_g = np.repeat(np.arange(len(starts)), np.diff(np.r_[starts, len(ss)]))
 
-    def extents(ang: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """ang (k, n_groups) -> max/min of a and b per angle and group, each (k, n_groups)."""
+    def frame(ang: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """ang (k, n_groups) -> the points' coordinates a, b along the box sides, (k, m)."""
         ca, sa = np.take(np.cos(ang), ss_g, axis=1), np.take(np.sin(ang), ss_g, axis=1)
-        a = ca * u + sa * v
-        b = -sa * u + ca * v
+        return ca * u + sa * v, -sa * u + ca * v
+
+    def extents(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, ...]:
+        """max/min of a and b per group, each (k, n_groups)."""
         return (
             np.maximum.reduceat(a, starts, axis=1),
             np.minimum.reduceat(a, starts, axis=1),
@@ -230,16 +237,18 @@ def box_poses(
             np.minimum.reduceat(b, starts, axis=1),
         )
 
-    ss_g = np.repeat(np.arange(len(starts)), np.diff(np.r_[starts, len(ss)]))
     best = np.zeros(len(starts))
     for step, span in ((np.radians(5.0), np.pi / 2), (np.radians(0.5), np.radians(5.0))):
         k = int(round(span / step))
         offs = (np.arange(k) - (0 if span == np.pi / 2 else k // 2)) * step
         ang = best[None, :] + offs[:, None]
-        amax, amin, bmax, bmin = extents(ang)
-        area = (amax - amin) * (bmax - bmin)
-        best = ang[np.argmin(area, axis=0), np.arange(len(starts))]
-    amax, amin, bmax, bmin = (x[0] for x in extents(best[None, :]))
+        a, b = frame(ang)
+        amax, amin, bmax, bmin = (np.take(x, ss_g, axis=1) for x in extents(a, b))
+        off_sides = np.minimum(np.minimum(amax - a, a - amin), np.minimum(bmax - b, b - bmin))
+        best = ang[
+            np.argmin(np.add.reduceat(off_sides, starts, axis=1), axis=0), np.arange(len(starts))
+        ]
+    amax, amin, bmax, bmin = (x[0] for x in extents(*frame(best[None, :])))
     ea, eb = amax - amin, bmax - bmin
     ma, mb = 0.5 * (amax + amin), 0.5 * (bmax + bmin)
     swap = eb > ea  # theta along the longer side

@@ -77,3 +77,30 @@ def test_box_and_ideal_section():
     hw, hh, r, rms = fit_ideal_section(q, 2.5, 1.4, 0.5)
     assert abs(hw - HW) < 0.003 and abs(hh - HH) < 0.003 and abs(r - R) < 0.02
     assert 0.008 < rms < 0.012
+
+
+def test_box_of_a_section_seen_from_one_side_lies_along_its_faces():
+    """One flat and one flank seen (an L, as the realistic scanner sees a straight from above
+    and aside): its minimum-area box along the hypotenuse is as small as the aligned one, and
+    the old minimum-area search took it on a 5.00 x 2.00 wire (the first section pass then lost
+    a whole 25 mm straight of the paper's part). The box is the one the faces lie on."""
+    rng = np.random.default_rng(7)
+    hw, hh, r = 2.6, 1.1, 0.7
+    poly = rounded_rectangle(
+        {"width_mm": 2 * hw, "height_mm": 2 * hh, "edge_radius_mm": r},
+        segments_per_corner=16,
+        spacing_mm=0.05,
+    )
+    seen = poly[(poly[:, 1] < -hh + 0.3) | (poly[:, 0] > hw - 0.3)]  # lower flat, right flank
+    n_sec = 40
+    centers = rng.uniform(-0.3, 0.3, size=(n_sec, 2))
+    thetas = rng.uniform(-math.pi, math.pi, size=n_sec)
+    uv, sec = [], []
+    for i in range(n_sec):
+        c, s = math.cos(thetas[i]), math.sin(thetas[i])
+        q = seen @ np.array([[c, s], [-s, c]]) + centers[i]
+        uv.append(q + rng.normal(0, 0.01, q.shape))
+        sec.append(np.full(len(q), i))
+    _, th, _, _ = box_poses(np.concatenate(uv), np.concatenate(sec), n_sec)
+    dth = (th - thetas + math.pi / 2) % math.pi - math.pi / 2
+    assert np.max(np.abs(np.degrees(dth))) < 1.0

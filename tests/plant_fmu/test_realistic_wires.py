@@ -12,7 +12,7 @@ import pytest
 
 from geometry import scanner
 from geometry.analyze import analyze_file
-from plant_fmu import scanning
+from plant_fmu import cell, scanning
 
 #: the paper's second wire (demo: 3.20x2.80 r0.7), with its coating
 WIRE = {"width_mm": 3.2, "height_mm": 2.8, "edge_radius_mm": 0.7, "coating_mm": 0.1}
@@ -89,3 +89,33 @@ def test_a_near_square_wire_reads_its_elements_and_axes(tmp_path, part, wire, se
         if d["kind"] == "B":
             assert abs(m["angle_deg"] - d["angle_deg"]) < 0.05, (m, d)
     assert a.to_dict()["wire_from_nominal"]  # seen from above: the table's side never seen
+
+
+#: the paper's part on the 5.00 x 2.00 wire as `make demo` bent it in run 6, part 5 (the truth
+#: record in virtual-cell.jsonl: the batch's true wire, the FMU's final angles and centerline
+#: radius, the scan seed); its realistic scan sees the straights from above and aside, one flat
+#: and one flank (an L), and was rejected ("bend 4: 16 % of its section seen, 30 % needed") or
+#: read with a false bend: the first pass's boxes lay along the L's hypotenuse
+WIDE_NOMINAL = {"width_mm": 5.0, "height_mm": 2.0, "edge_radius_mm": 0.6, "coating_mm": 0.1}
+WIDE_WIRE = {"width_mm": 4.985, "height_mm": 2.018, "edge_radius_mm": 0.6, "coating_mm": 0.1}
+WIDE_ANGLES_DEG = (60.161113629207634, 60.15738180753351, 60.15131751632155)
+WIDE_RADIUS_MM = 5.215333938483181  # centerline
+WIDE_SEED = 3987056843
+
+
+def test_a_wide_wire_seen_from_one_side_reads_its_three_bends(tmp_path):
+    """The demo's scan rebuilt bit for bit from its record (plant_fmu.cell: the bent elements,
+    then the realistic scanner), analyzed with the design's wire as the daemon does: three
+    B_h, each within issue 9's 0.05 deg and 0.1 mm of inner radius, the straights within 0.15 mm."""
+    results = [{"final_angle_deg": a, "final_radius_mm": WIDE_RADIUS_MM} for a in WIDE_ANGLES_DEG]
+    part = cell.bent_elements(PAPER, results, WIDE_WIRE)  # its angles and radii replaced
+    data = cell.scan_bytes(part, WIDE_WIRE, seed=WIDE_SEED, profile="realistic")
+    (tmp_path / "part.stl").write_bytes(data)
+    a = analyze_file(tmp_path / "part.stl", wire=WIDE_NOMINAL)
+    assert _pattern(a.elements) == _pattern(part), _pattern(a.elements)
+    for m, d in zip(a.elements, part):  # the part is symmetric: either direction
+        if d["kind"] == "B":
+            assert abs(m["angle_deg"] - d["angle_deg"]) < 0.05, (m, d)
+            assert abs(m["radius_mm"] - d["radius_mm"]) < 0.1, (m, d)
+        else:
+            assert abs(m["length_mm"] - d["length_mm"]) < 0.15, (m, d)
