@@ -202,17 +202,28 @@ def fit_poses_from_boxes(
     return center, theta
 
 
+#: boxes up to this factor over the smallest one are candidates for the box a section lies on
+#: (on the coarse 5 deg grid a 5 x 2 box 2.5 deg off its axes has 12 % more area)
+AREA_TIE = 1.25
+#: ... and replace the smallest box only when its points lie this much closer to their sides
+#: (a whole contour or an end face lies on its smallest box as well as on any other)
+OFF_GAIN = 0.5
+
+
 def box_poses(
     uv: np.ndarray, sec: np.ndarray, n_sec: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The bounding box of every section that its contour lies on (first guess, before the
     ideal section).
 
-    The box angle is searched coarse (5 deg) then fine (0.5 deg) for the bounding box whose
-    sides the points lie closest to (mean distance to the nearest side). A whole rounded
-    rectangle's minimum-area box is the same box, but a section seen from one side (one flat
-    and one flank, an L) has a minimum-area box along its hypotenuse as well (the same area
-    for a right triangle): on that box's sides lie three points, on the aligned box's all.
+    The box angle is searched coarse (5 deg) then fine (0.5 deg). The coarse search takes the
+    minimum-area box unless, among the boxes within AREA_TIE of its area, one has its points
+    lying closer to its sides (mean distance to the nearest side) by OFF_GAIN; the fine search
+    the box they lie closest to within AREA_TIE. A whole rounded rectangle's minimum-area box
+    is aligned with its axes, but a section seen from one side (one flat and one flank, an L)
+    has a minimum-area box along its hypotenuse as well (the same area for a right triangle):
+    on that box's sides lie three points, on the aligned box's all. A cut through an end face
+    or a coating's step lies on no box better than on its smallest and keeps it.
     Returns (center (n_sec, 2) mm, theta (n_sec,) rad of the longer box side, extent
     (n_sec, 2) mm (longer, shorter), count (n_sec,) int).
     """
@@ -243,11 +254,19 @@ def box_poses(
         offs = (np.arange(k) - (0 if span == np.pi / 2 else k // 2)) * step
         ang = best[None, :] + offs[:, None]
         a, b = frame(ang)
-        amax, amin, bmax, bmin = (np.take(x, ss_g, axis=1) for x in extents(a, b))
+        box = extents(a, b)
+        area = (box[0] - box[1]) * (box[2] - box[3])
+        amax, amin, bmax, bmin = (np.take(x, ss_g, axis=1) for x in box)
         off_sides = np.minimum(np.minimum(amax - a, a - amin), np.minimum(bmax - b, b - bmin))
-        best = ang[
-            np.argmin(np.add.reduceat(off_sides, starts, axis=1), axis=0), np.arange(len(starts))
-        ]
+        off = np.add.reduceat(off_sides, starts, axis=1)
+        cols = np.arange(len(starts))
+        smallest = np.argmin(area, axis=0)
+        off[area > AREA_TIE * area[smallest, cols]] = np.inf
+        lying = np.argmin(off, axis=0)
+        # the smallest box unless its points lie far clearer of its sides than of another's
+        gain = OFF_GAIN if span == np.pi / 2 else 1.0  # the fine search: within the box's axes
+        pick = np.where(off[lying, cols] < gain * off[smallest, cols], lying, smallest)
+        best = ang[pick, cols]
     amax, amin, bmax, bmin = (x[0] for x in extents(*frame(best[None, :])))
     ea, eb = amax - amin, bmax - bmin
     ma, mb = 0.5 * (amax + amin), 0.5 * (bmax + bmin)
