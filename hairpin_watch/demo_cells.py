@@ -105,6 +105,7 @@ def run_part_types(
                     result.measured_deviation_deg[run - 1],
                     result.truth.get(run - 1),
                 )
+                line += demo_reads.rejects_note(cell_dir, run - 1, result.part)
                 progress(f"{line} [{time.monotonic() - t_run:.1f} s]")
                 t_run = time.monotonic()
     finally:
@@ -149,7 +150,9 @@ def _score_run(cell_dir, result, run, children, timeout_s, tol_deg) -> None:
     from hairpin_watch.errors import UserError
     from plant_fmu.truth import read_truth
 
-    program = demo.wait_for_program(cell_dir, run, children, timeout_s, result.part)
+    program = demo.wait_for_program(
+        cell_dir, run, children, timeout_s, result.part, replaces_rejected=True
+    )
     measured = demo_reads.control_deviation(program)
     if measured is None:
         raise UserError(f"program {result.part} run {run} has no measured deviation")

@@ -50,16 +50,22 @@ def control_deviation(program: dict[str, Any]) -> list[float] | None:
     return [float(v) for v in values]
 
 
-def rejected_scans(cell_dir: Path, run: int | None = None) -> list[Path]:
-    """The daemon's ``rejected/NAME.error.json`` files (of run ``run``'s scans only, by the
-    virtual cell's file names ``<part>_run-<run>_<k>.stl``, when given)."""
-    pattern = "*.error.json" if run is None else f"*_run-{run}_*.error.json"
-    return sorted((Path(cell_dir) / "rejected").glob(pattern))
+def rejected_scans(cell_dir: Path, run: int | None = None, part: str | None = None) -> list[Path]:
+    """The daemon's ``rejected/NAME.error.json`` files (of run ``run``'s scans only, and of part
+    type ``part`` only, by the virtual cell's file names ``<part>_run-<run>_<k>.stl``, when
+    given)."""
+    found = sorted((Path(cell_dir) / "rejected").glob("*.error.json"))
+    if part is not None:
+        found = [f for f in found if f.name.startswith(f"{part}_run-")]
+    if run is not None:
+        found = [f for f in found if f"_run-{run}_" in f.name]
+    return found
 
 
-def rejects_note(cell_dir: Path, run: int) -> str:
-    """ ", 1 scan rejected and replaced (first reason)" for a run's progress line, or ""."""
-    found = rejected_scans(cell_dir, run)
+def rejects_note(cell_dir: Path, run: int, part: str | None = None) -> str:
+    """ ", 1 scan rejected and replaced (first reason)" for a run's progress line (of part type
+    ``part``'s scans only, when given), or ""."""
+    found = rejected_scans(cell_dir, run, part)
     if not found:
         return ""
     many = "scan" if len(found) == 1 else "scans"

@@ -333,11 +333,18 @@ class VirtualCell:
         """Bend, scan and deliver the run's ``parts_per_run`` parts into ``inbox/``. While the
         cell then waits for the next program, a scan of this run the daemon rejects is replaced
         by another part (:meth:`replace_rejected`), as an operator would bend one more."""
-        records = []
+        records = self.open_run(program)
         for part in range(self.parts_per_run):
             if self.should_stop():
                 break
             records.append(self.deliver_part(program, part))
+        return records
+
+    def open_run(self, program: dict[str, Any]) -> list[dict[str, Any]]:
+        """Make ``program``'s run the open one: returns its list of truth records, empty, for
+        the caller to append each delivered part to; while the cell waits for a program, a scan
+        of the open run that the daemon rejects is replaced (:meth:`replace_rejected`)."""
+        records: list[dict[str, Any]] = []
         self._open_run = (program, records)
         return records
 
@@ -436,10 +443,10 @@ class VirtualCell:
             last_run = run
             done += 1
         if linger_s > 0 and last_run is not None and runs is not None and done == runs:
-            self._linger(last_run, linger_s)
+            self.linger(last_run, linger_s)
         return done
 
-    def _linger(self, last_run: int, linger_s: float) -> None:
+    def linger(self, last_run: int, linger_s: float) -> None:
         """Wait up to ``linger_s`` for the daemon to close ``last_run`` (replacing its rejected
         scans meanwhile); not closing in time is no error: the cell's runs are made."""
         try:

@@ -5,8 +5,9 @@ C, ...). :class:`PartSequence` plays that on one machine: one :class:`~plant_fmu
 per part type (its design, its program source: ``params/<part>/next.json``, or the OPC UA server's
 newest job of that part), one FMU shared by all. Each step bends the next part of the sequence's
 current type with that type's program of the moment; a type whose run is complete waits for its
-next program before its next part. The scans land in the one ``inbox/`` named
-``<part>_run-<N>_<k>.stl``; the truth records carry ``design``.
+next program before its next part, and while it waits it bends one more part for each scan of
+its run that the daemon rejected (as the cell of one part type does). The scans land in the one
+``inbox/`` named ``<part>_run-<N>_<k>.stl``; the truth records carry ``design``.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ class _Progress:
     program: dict[str, Any] | None = None
     part: int = 0  # the next part of the program's run
     runs_done: int = 0
+    records: list[dict[str, Any]] = field(default_factory=list)  # the run's parts delivered
 
 
 @dataclass
@@ -69,9 +71,11 @@ class PartSequence:
             if program is None:
                 return False
             state.program, state.part = program, 0
+            state.records = cell.open_run(program)
         if index:
             cell._bender = self.cells[0].bender  # one machine for every part type
         record = cell.deliver_part(state.program, state.part)
+        state.records.append(record)
         state.part += 1
         if state.part == cell.parts_per_run:
             state.runs_done += 1
@@ -81,9 +85,21 @@ class PartSequence:
             )
         return True
 
-    def run(self, runs: int | None = None, timeout_s: float | None = None) -> list[int]:
+    def run(
+        self, runs: int | None = None, timeout_s: float | None = None, linger_s: float = 0.0
+    ) -> list[int]:
         """Step through the order until each part type has made ``runs`` runs (forever when
-        None) or a stop; returns the runs made per part type."""
+        None) or a stop; returns the runs made per part type. ``linger_s``: then, for each part
+        type in turn, keep replacing its rejected scans until the daemon has closed its last run
+        or for at most that long (:meth:`VirtualCell.linger`)."""
+        made = self._step_through(runs, timeout_s)
+        if linger_s > 0 and runs is not None and not self.should_stop():
+            for cell, state in zip(self.cells, self._progress):
+                if state.program is not None and state.runs_done == runs:
+                    cell.linger(int(state.program["run"]), linger_s)
+        return made
+
+    def _step_through(self, runs: int | None, timeout_s: float | None) -> list[int]:
         k = 0
         while not self.should_stop():
             if runs is not None and all(p.runs_done >= runs for p in self._progress):

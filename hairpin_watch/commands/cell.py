@@ -197,7 +197,7 @@ def run(args) -> int:
                 done = [cell.run(args.runs, timeout_s=args.timeout, linger_s=args.linger)]
         else:
             with PartSequence(cells, order, log=log, should_stop=lambda: stop["flag"]) as seq:
-                done = seq.run(args.runs, timeout_s=args.timeout)
+                done = seq.run(args.runs, timeout_s=args.timeout, linger_s=args.linger)
     made = ", ".join(f"{n} {d}" for n, d in zip(names, done)) if len(names) > 1 else str(done[0])
     log(f"made {made} run(s)" + (" (stopped)" if stop["flag"] else ""))
     sys.stdout.flush()

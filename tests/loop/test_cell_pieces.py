@@ -241,3 +241,54 @@ def test_the_cell_bends_one_more_part_for_each_scan_the_daemon_rejects(tmp_path,
                 newest = cell.file_name(0, max(r["part"] for r in records))
                 (rejected / f"{newest}.error.json").write_text("{}")
                 cell.replace_rejected()
+
+
+def test_a_part_sequence_replaces_each_part_types_rejected_scans(tmp_path, fmu_path):
+    """Several part types on one machine: a scan of type A's run that the daemon rejects is
+    answered, while A waits for its next program, with one more part of A's run (A's name and
+    run, the next part number); B's run is not touched."""
+    from hairpin_watch.demo import PAPER_DESIGN
+    from hairpin_watch.design import load_design
+    from hairpin_watch.program import operations
+    from plant_fmu.cell import VirtualCell
+    from plant_fmu.sequence import PartSequence
+    from plant_fmu.truth import read_truth
+
+    design = load_design(PAPER_DESIGN)
+    lines: list[str] = []
+    inbox, rejected = tmp_path / "inbox", tmp_path / "rejected"
+
+    def source(name: str):
+        """Run 0's program until the replacement for A's rejected part 1 is in the inbox."""
+
+        def program():
+            run = 1 if (inbox / "A_run-0_2.stl").exists() else 0
+            return {"run": run, "operations": operations(design, [61.9, 61.9, 61.9])}
+
+        return program
+
+    cells = [
+        VirtualCell(
+            tmp_path,
+            design.elements,
+            {**design.wire, **design.material},
+            parts_per_run=2,
+            part_name=name,
+            scanner_profile="ideal",
+            fmu_path=fmu_path,
+            chunk_delay_s=0.0,
+            poll_s=0.01,
+            log=lines.append,
+            program_source=source(name),
+        )
+        for name in ("A", "B")
+    ]
+    with PartSequence(cells, [0, 0, 1], log=lines.append) as seq:
+        assert seq.step(0) and seq.step(0)  # A's run 0: parts 0 and 1
+        rejected.mkdir()
+        (rejected / "A_run-0_1.stl.error.json").write_text(json.dumps({"reason": "no wire"}))
+        assert seq.step(1)  # B's part 0: B's run is open, nothing of it rejected
+        assert seq.step(0, timeout_s=60.0)  # A waits for run 1, replacing part 1 meanwhile
+    made = [(r["design"], r["run"], r["part"]) for r in read_truth(tmp_path)]
+    assert made == [("A", 0, 0), ("A", 0, 1), ("B", 0, 0), ("A", 0, 2), ("A", 1, 0)]
+    assert any("rejected A_run-0_1.stl (no wire); part 2 bent to replace it" in s for s in lines)
