@@ -327,12 +327,12 @@ class Journal:
         row = self.db.execute("SELECT MAX(id) FROM scans").fetchone()
         return None if row[0] is None else int(row[0])
 
-    def kept_parts(self, design: str | None = None) -> list[sqlite3.Row]:
-        """The accepted scans of ``design`` (any design's when None) kept in their run's mean
-        (not outliers), in order: id, run, features."""
+    def run_parts(self, design: str | None = None) -> list[sqlite3.Row]:
+        """The accepted scans of ``design`` (any design's when None) that count for a run, in
+        order: id, run, name, outlier (1: its run's mean left some of its bends out), features."""
         where, args = self._of(design)
         return self.db.execute(
-            "SELECT id, run, features FROM scans WHERE status = 'accepted' AND outlier = 0 "
+            "SELECT id, run, name, outlier, features FROM scans WHERE status = 'accepted' "
             f"AND run IS NOT NULL{where} ORDER BY id",
             args,
         ).fetchall()

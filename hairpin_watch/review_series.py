@@ -148,6 +148,8 @@ def log_spc_point(rec: Any, point: RunPoint) -> None:
     import rerun as rr
 
     for k in range(len(point.xbar_deg)):
+        if not np.isfinite(point.xbar_deg[k]):
+            continue  # every part's bend left out of this run's mean: no point
         xbar, s = f"/spc/xbar/{bop(k)}", f"/spc/s/{bop(k)}"
         rec.log(f"{xbar}/xbar", rr.Scalars(float(point.xbar_deg[k])))
         rec.log(f"{s}/s", rr.Scalars(float(point.s_deg[k])))
@@ -161,7 +163,7 @@ def log_spc_point(rec: Any, point: RunPoint) -> None:
             (f"{s}/lcl", point.s_lcl_deg),
         )
         for path, values in limits:
-            if values is not None:
+            if values is not None and np.isfinite(values[k]):
                 rec.log(path, rr.Scalars(float(values[k])))
         if point.cpk is not None and np.isfinite(point.cpk[k]):
             rec.log(f"/spc/cpk/{bop(k)}", rr.Scalars(float(point.cpk[k])))

@@ -1,8 +1,10 @@
 """Statistical process control per bend: X-bar/s charts over runs and Cp/Cpk against the tolerance.
 
-A run's parts are one subgroup: its accepted parts that were not left out of the mean, each part's
-bend error as judged against the tolerance (measured - design, per physical bend; the journal's
-``features.verdict.bend_error_deg``, else ``features.deviation_deg``). The rule for the limits,
+A run's parts are one subgroup per bend: its accepted parts' bend errors as judged against the
+tolerance (measured - design, per physical bend; the journal's ``features.verdict.bend_error_deg``,
+else ``features.deviation_deg``), without the bends the run's mean left out (a misload, a bad
+scan: the closing's ``scans[].left_out_bops``), as the controller counts them: a misloaded
+part's other bends stay in. So a bend's subgroup size ``n`` is its own. The rule for the limits,
 from the process's own history:
 
 - A *segment* starts at run 0 and at every run in which the controller detected a change (the
@@ -42,18 +44,22 @@ RULE = (
 
 
 def c4(n: int | np.ndarray) -> np.ndarray:
-    """The bias factor of the sample standard deviation for subgroups of n >= 2 (array)."""
+    """The bias factor of the sample standard deviation for subgroups of n >= 2 (array; NaN
+    where n < 2: one part has no spread, and no limits)."""
     n_arr = np.atleast_1d(np.asarray(n, float))
+    m = np.maximum(n_arr, 2.0)
     lg = np.vectorize(math.lgamma)
-    return np.sqrt(2.0 / (n_arr - 1.0)) * np.exp(lg(n_arr / 2.0) - lg((n_arr - 1.0) / 2.0))
+    out = np.sqrt(2.0 / (m - 1.0)) * np.exp(lg(m / 2.0) - lg((m - 1.0) / 2.0))
+    return np.where(n_arr >= 2, out, np.nan)
 
 
 @dataclass
 class RunPoint:
-    """One run's subgroup per bend (b,) deg and, once the segment has a base, its limits."""
+    """One run's subgroup per bend: sizes (b,) int, mean and sd (b,) deg, and, once the
+    segment has a base, its limits."""
 
     run: int
-    n: int
+    n: np.ndarray
     xbar_deg: np.ndarray
     s_deg: np.ndarray
     segment: int  # the run that started its segment
@@ -101,7 +107,12 @@ class Chart:
         for k, tol in enumerate(self.tolerance_deg):
             row: dict[str, Any] = {"bop": k + 1, "tolerance_deg": float(tol)}
             if last is not None:
-                row.update(run=last.run, xbar_deg=_r(last.xbar_deg[k]), s_deg=_r(last.s_deg[k]))
+                row.update(
+                    run=last.run,
+                    n=int(last.n[k]),
+                    xbar_deg=_r(last.xbar_deg[k]),
+                    s_deg=_r(last.s_deg[k]),
+                )
                 for key in ("center_deg", "lcl_deg", "ucl_deg", "s_ucl_deg", "cp", "cpk"):
                     v = getattr(last, key)
                     row[key] = None if v is None else _r(v[k])
@@ -119,24 +130,24 @@ def _limits(points: Sequence[RunPoint]) -> tuple[np.ndarray, np.ndarray] | None:
     if len(points) < MIN_BASE_RUNS:
         return None
     xbar = np.array([p.xbar_deg for p in points])
-    sigma = np.array([p.s_deg / c4(p.n)[0] for p in points])
+    sigma = np.array([p.s_deg / c4(p.n) for p in points])
     return xbar.mean(axis=0), sigma.mean(axis=0)
 
 
 def _set_limits(p: RunPoint, center: np.ndarray, sigma: np.ndarray) -> None:
-    c = float(c4(p.n)[0])
-    spread = 3.0 * math.sqrt(max(0.0, 1.0 - c * c))
+    c = c4(p.n)
+    spread = 3.0 * np.sqrt(np.maximum(0.0, 1.0 - c * c))
     p.center_deg = center
-    p.ucl_deg = center + 3.0 * sigma / math.sqrt(p.n)
-    p.lcl_deg = center - 3.0 * sigma / math.sqrt(p.n)
+    p.ucl_deg = center + 3.0 * sigma / np.sqrt(p.n)
+    p.lcl_deg = center - 3.0 * sigma / np.sqrt(p.n)
     p.s_center_deg = c * sigma
     p.s_ucl_deg = (c + spread) * sigma
-    p.s_lcl_deg = max(0.0, c - spread) * sigma
+    p.s_lcl_deg = np.maximum(0.0, c - spread) * sigma
 
 
 def _base(points: Sequence[RunPoint]) -> tuple[np.ndarray, np.ndarray] | None:
     """Phase I of one segment: the first BASE_RUNS settled runs, outliers dropped once."""
-    base = [p for p in points[SKIP_RUNS:] if p.n >= 2][:BASE_RUNS]
+    base = [p for p in points[SKIP_RUNS:] if p.n.min() >= 2][:BASE_RUNS]
     trial = _limits(base)
     if trial is None:
         return None
@@ -151,15 +162,28 @@ def _base(points: Sequence[RunPoint]) -> tuple[np.ndarray, np.ndarray] | None:
 
 def _capability(points: Sequence[RunPoint], groups: Mapping[int, np.ndarray], tol: np.ndarray):
     """Cp, Cpk (b,) of a segment's settled runs so far (None with fewer than 2 such runs)."""
-    settled = [p for p in points[SKIP_RUNS:] if p.n >= 2]
+    settled = [p for p in points[SKIP_RUNS:] if p.n.min() >= 2]
     if len(settled) < 2:
         return None, None
-    sigma = np.mean([p.s_deg / c4(p.n)[0] for p in settled], axis=0)
-    mu = np.concatenate([groups[p.run] for p in settled]).mean(axis=0)
+    sigma = np.mean([p.s_deg / c4(p.n) for p in settled], axis=0)
+    mu = np.nanmean(np.concatenate([groups[p.run] for p in settled]), axis=0)
     with np.errstate(divide="ignore", invalid="ignore"):
         cp = 2.0 * tol / (6.0 * sigma)
         cpk = np.minimum(tol - mu, mu + tol) / (3.0 * sigma)
     return cp, cpk
+
+
+def _run_point(run: int, group: np.ndarray, segment: int, scan_id: int | None) -> RunPoint:
+    """A run's point from its parts' bend errors (m, b) deg, NaN where a bend was left out:
+    per bend its own size, mean and sample sd (0 for one part, NaN mean for none)."""
+    kept = np.isfinite(group)
+    n = kept.sum(axis=0)
+    total = np.where(kept, group, 0.0).sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        xbar = total / n
+        sq = np.where(kept, group - xbar, 0.0) ** 2
+        s = np.where(n > 1, np.sqrt(sq.sum(axis=0) / np.maximum(n - 1, 1)), 0.0)
+    return RunPoint(run=run, n=n, xbar_deg=xbar, s_deg=s, segment=segment, scan_id=scan_id)
 
 
 def chart(
@@ -180,14 +204,7 @@ def chart(
             continue
         out.segments.append(start)
         points = [
-            RunPoint(
-                run=r,
-                n=len(groups[r]),
-                xbar_deg=groups[r].mean(axis=0),
-                s_deg=groups[r].std(axis=0, ddof=1) if len(groups[r]) > 1 else np.zeros(len(tol)),
-                segment=start,
-                scan_id=None if last_scan is None else last_scan.get(r),
-            )
+            _run_point(r, groups[r], start, None if last_scan is None else last_scan.get(r))
             for r in runs
         ]
         base = _base(points)
@@ -205,18 +222,34 @@ def chart(
 def subgroups(
     journal: Any, design: str | None = None
 ) -> tuple[dict[int, np.ndarray], dict[int, int]]:
-    """run -> (m, b) bend errors of ``design``'s accepted parts kept in the mean, and run -> the
-    journal id of its last such part, from a journal (every design's when None)."""
+    """run -> (m, b) bend errors, deg, of ``design``'s accepted parts (NaN where the run's mean
+    left a bend out), and run -> the journal id of its last part, from a journal (every
+    design's when None). A part left out whose closing does not say which bends (a journal
+    older than per-bend outliers) is left out whole, as it was then."""
+    left_out = _left_out_bops(journal, design)
     by_run: dict[int, list[list[float]]] = {}
     last: dict[int, int] = {}
-    for row in journal.kept_parts(design):
-        last[int(row["run"])] = int(row["id"])
+    for row in journal.run_parts(design):
         features = json.loads(row["features"] or "{}")
         verdict = features.get("verdict") or {}
         errors = verdict.get("bend_error_deg") or features.get("deviation_deg")
-        if errors:
-            by_run.setdefault(int(row["run"]), []).append([float(e) for e in errors])
+        bops = left_out.get(row["name"], []) if row["outlier"] else []
+        if not errors or (row["outlier"] and not bops):
+            continue
+        values = [math.nan if k + 1 in bops else float(e) for k, e in enumerate(errors)]
+        by_run.setdefault(int(row["run"]), []).append(values)
+        last[int(row["run"])] = int(row["id"])
     return {run: np.array(v, float) for run, v in by_run.items()}, last
+
+
+def _left_out_bops(journal: Any, design: str | None) -> dict[str, list[int]]:
+    """scan name -> the BOPs its run's closing left out of the mean (``scans[].left_out_bops``)."""
+    out: dict[str, list[int]] = {}
+    for row in journal.runs(design):
+        for scan in json.loads(row["closing"] or "{}").get("scans", []):
+            if scan.get("left_out_bops"):
+                out[scan["name"]] = [int(k) for k in scan["left_out_bops"]]
+    return out
 
 
 def change_runs(journal: Any, design: str | None = None) -> list[int]:

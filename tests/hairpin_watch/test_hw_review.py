@@ -203,3 +203,51 @@ def test_spc_limits_and_capability_on_data_of_known_sigma():
     last = chart.runs[-1]
     assert last.segment == 32 and last.center_deg == pytest.approx([0.05, 0.05], abs=0.02)
     assert last.cpk == pytest.approx((0.1 - 0.05) / (3 * sigma), rel=0.3)  # 0.83
+
+
+def test_spc_counts_a_left_out_part_on_its_other_bends(tmp_path):
+    """A part whose run's mean left one bend out (a misload) stays in the SPC subgroups of its
+    other bends, as the controller counts it; a part of an older journal left out without saying
+    which bends is left out whole; a bend of one part has an X limit but no spread and no s
+    limit."""
+    from hairpin_watch.journal import Journal
+
+    journal = Journal(tmp_path / "journal.sqlite")
+    errors = {0: [[-1.0, -1.0], [-1.0, -1.0]], 1: [[0.01, 0.02], [0.03, 0.8], [0.02, 0.00]]}
+    for run, parts in errors.items():
+        journal.add_run(run, state={}, program={"part": "p", "run": run}, created_at="t")
+        ids = []
+        for k, e in enumerate(parts):
+            features = {"verdict": {"bend_error_deg": e}}
+            ids.append(
+                journal.add_scan(
+                    name=f"r{run}-{k}",
+                    sha256=f"{run}{k}",
+                    status="accepted",
+                    run=run,
+                    features=features,
+                    design="p",
+                )
+            )
+        scans = [{"name": f"r{run}-{k}", "left_out": False} for k in range(len(parts))]
+        if run == 1:
+            scans[1] |= {"left_out": True, "left_out_bops": [2], "reason": "misload"}
+            journal.mark_outliers([ids[1]])
+        journal.close_run(run, {"scans": scans, "changes": []}, design="p")
+    groups, last = spc.subgroups(journal, "p")
+    assert groups[1].shape == (3, 2) and np.isnan(groups[1][1, 1])
+    point = spc.chart(groups, [], np.array([0.1, 0.1]), last).runs[1]
+    assert point.n.tolist() == [3, 2]
+    assert np.allclose(point.xbar_deg, [0.02, 0.01])
+    assert np.allclose(point.s_deg, [0.01, np.std([0.02, 0.0], ddof=1)])
+    # an older journal: the closing names no bends, so the part is left out whole
+    journal.db.execute("UPDATE runs SET closing = ? WHERE run = 1", ['{"scans": []}'])
+    groups, _ = spc.subgroups(journal, "p")
+    assert groups[1].shape == (2, 2) and np.isfinite(groups[1]).all()
+    full = {r: np.array([[0.0, 0.1], [0.1, 0.2]]) for r in range(5)}
+    one = spc.chart(full | {5: np.array([[0.0, np.nan], [0.1, 0.2]])}, [], np.array([0.1, 0.1]))
+    last_point = one.runs[-1]
+    assert last_point.n.tolist() == [2, 1] and last_point.ucl_deg is not None
+    assert np.isfinite(last_point.ucl_deg).all()  # one part: still an X limit (individuals)
+    assert last_point.s_ucl_deg is not None and np.isnan(last_point.s_ucl_deg[1])  # no s limit
+    assert not last_point.out_of_control.any()
