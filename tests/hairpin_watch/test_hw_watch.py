@@ -110,7 +110,7 @@ def test_fifty_scans_at_once_all_processed_in_order(tmp_path):
     with Running(cell):
         for name in names:
             os.replace(staging / name, cell / "inbox" / name)
-        wait_for(_accepted(cell, 50), timeout_s=180)
+        wait_for(_accepted(cell, 50), timeout_s=420)  # a safety net (180 s once at load 14)
     rows = journal_rows(cell)
     assert [r["name"] for r in rows] == names
     assert [(r["name"], r["error"]) for r in rows if r["status"] != "accepted"] == []
