@@ -7,7 +7,12 @@ stations in the middle of the bend's arc (:data:`CORE_SHARE` of it) pool the poi
 of their two across faces (regression sums oriented toward the curvature center, see
 :class:`geometry.passes.SectionPass`): the half width as a line over the coordinate toward the
 center gives the widths at the ends of the straight faces, where the edges' arcs begin (as the
-FE keystone relation measures them, models/fe/keystone.py).
+FE keystone relation measures them, models/fe/keystone.py). Where the core's stations see one
+of those two faces only (the other on the table), the half width is measured from the bend's
+mid-width plane as the mirror image of its seen edge arcs places it (:mod:`geometry.mid_plane`),
+not from the stations' centers (the seen face moved in by the nominal's half size); where that
+plane is not placed, or the faces in the bending plane are too short to lay the stations'
+frames (MIN_FACE_MM), about the centers.
 
 Keys (all mm or ratios, as scanned): ``inner_width_mm`` and ``outer_width_mm`` (toward and away
 from the die), ``section_height_mm`` (the side in the bending plane), ``keystone_ratio`` (inner /
@@ -20,9 +25,15 @@ from __future__ import annotations
 import numpy as np
 
 from geometry.centerline import WireCenterline
+from geometry.mid_plane import mid_plane
 
 #: the middle share of a bend's arc whose stations measure its section
 CORE_SHARE = 0.6
+#: the flat (mm) the faces in the bending plane need for the mirror of their edge arcs: the
+#: stations' frames are laid along them, and a frame turned by a few tenths of a degree moves
+#: the mirror plane by hundredths of a mm (a flat of 1.0 mm read it 0.02 mm off, on the
+#: independent scan generators' bends across the narrow side of the 4.70 x 2.56 wire)
+MIN_FACE_MM = 2.0
 
 
 def bend_stations(
@@ -61,6 +72,7 @@ def section_figures(
     c0 = (sv * suu - su * suv) / det  # half width at the mid line
     c1 = (n * suv - su * sv) / det  # its change per mm toward the center
     a = half_along - cl.edge_radius_mm  # the ends of the straight faces
+    c0 -= _one_sided_offset(cl, core, row, across, 2.0 * half_along)
     inner, outer = 2.0 * (c0 + c1 * a), 2.0 * (c0 - c1 * a)
     return {
         **out,
@@ -72,3 +84,25 @@ def section_figures(
         "outer_width_ratio": float(outer / across),
         "section_height_ratio": 2.0 * half_along / along,
     }
+
+
+def _one_sided_offset(
+    cl: WireCenterline, core: np.ndarray, row: int, across_mm: float, extent_mm: float
+) -> float:
+    """How far (mm) the mid-width plane of a bend's core stations (their across faces, row 0
+    the flanks, 1 the flats) lies from their centers toward the seen face across the bending
+    plane, where the stations see one of those faces only: 0 where they see both, or the
+    plane is not placed (see the module doc)."""
+    st = cl.stations
+    assert st is not None
+    if (
+        np.median(st.sides_seen[core, row]) >= 2
+        or across_mm - 2.0 * cl.edge_radius_mm < MIN_FACE_MM
+    ):
+        return 0.0
+    rows = st.profile[np.isin(st.profile[:, 0], core)]
+    toward, across = (rows[:, 2], rows[:, 1]) if row == 0 else (rows[:, 1], rows[:, 2])
+    # the station ids from 0: the plane's fit bins by station
+    station = np.unique(rows[:, 0], return_inverse=True)[1]
+    plane = mid_plane(station, toward, across, across_mm, extent_mm, cl.edge_radius_mm)
+    return 0.0 if plane is None else plane.d_mm

@@ -66,7 +66,8 @@ class Stations:
     position along it, valid (k,) bool, coverage (k,) the share of the contour seen, sides_seen
     (k, 2) int how many of the two flanks / flats were seen, half_sizes_mm (k, 2) (hw, hh),
     flank_sums (k, 2, 5) the regression sums of :class:`geometry.passes.SectionPass` (oriented
-    toward the curvature center, so they do not change when the centerline is reversed)."""
+    toward the curvature center, so they do not change when the centerline is reversed) and its
+    profile (j, 3): the points near their contours (station, x, y), mm."""
 
     arc_mm: np.ndarray
     valid: np.ndarray
@@ -74,6 +75,7 @@ class Stations:
     sides_seen: np.ndarray
     half_sizes_mm: np.ndarray
     flank_sums: np.ndarray
+    profile: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
 
     def reversed(self, length_mm: float) -> Stations:
         """The same stations from the other end of a centerline length_mm long."""
@@ -84,6 +86,9 @@ class Stations:
             sides_seen=self.sides_seen[::-1].copy(),
             half_sizes_mm=self.half_sizes_mm[::-1].copy(),
             flank_sums=self.flank_sums[::-1].copy(),
+            profile=np.column_stack(
+                [len(self.arc_mm) - 1 - self.profile[:, 0], self.profile[:, 1:]]
+            ),
         )
 
 
@@ -294,6 +299,7 @@ def _stations(p: SectionPass, out_pts: np.ndarray, arc_u: np.ndarray) -> Station
         ),
         half_sizes_mm=p.fit.shape[:, :2].copy(),
         flank_sums=p.flank_sums,
+        profile=p.profile,
     )
 
 

@@ -104,6 +104,15 @@ class Cuts:
         """Section angles theta (n,) rad -> width axes a_w (n, 3) unit."""
         return np.cos(theta)[:, None] * self.e1 + np.sin(theta)[:, None] * self.e2
 
+    def toward_center(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per point of the cuts the signs (m,) that turn its x and y in its section's frame
+        (angle theta (n,) rad) toward the curvature center of its cut."""
+        a_w = self.width_axes(theta)
+        a_h = np.cross(self.t, a_w)
+        s_w = np.where(np.sum(self.curvature * a_w, 1) < 0, -1.0, 1.0)
+        s_h = np.where(np.sum(self.curvature * a_h, 1) < 0, -1.0, 1.0)
+        return s_w[self.sec], s_h[self.sec]
+
     def angles_of(self, a_w: np.ndarray) -> np.ndarray:
         """Width axes a_w (n, 3) (projected into the planes) -> section angles theta (n,) rad."""
         return np.arctan2(np.sum(a_w * self.e2, 1), np.sum(a_w * self.e1, 1))

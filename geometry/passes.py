@@ -99,7 +99,9 @@ class SectionPass:
     (n, 3) mm, width axes a_w (n, 3), valid (n,) bool, coverage; flank_sums (n, 2, 5): per
     station the sums (1, y, y^2, |x|, |x| y) of the points on the flanks (row 0, y toward the
     curvature center in the height direction) and (1, x, x^2, |y|, |y| x) on the flats (row 1,
-    x toward it in the width direction), mm; the reference section and its rms (mm) and which
+    x toward it in the width direction), mm; profile (k, 3): the last pass's points near their
+    contours (station, x, y toward the curvature center) mm, for :mod:`geometry.mid_plane`; the
+    reference section and its rms (mm) and which
     dimensions came from the nominal; the leg ends (start, end) (3,) mm; the next polyline poly
     (k, 3) mm; dropped: rows of the cloud found off the wire's contour."""
 
@@ -111,6 +113,7 @@ class SectionPass:
     valid: np.ndarray
     coverage: Coverage
     flank_sums: np.ndarray
+    profile: np.ndarray
     reference: Section
     section_rms_mm: float
     from_nominal: tuple[str, ...]
@@ -280,6 +283,7 @@ def section_pass(
         valid=valid,
         coverage=cov,
         flank_sums=_flank_sums(c, fit, q, dist, inlier),
+        profile=_profile(c, fit, q, np.abs(dist.sd) < 0.15) if s.last else np.zeros((0, 3)),
         reference=reference,
         section_rms_mm=rms,
         from_nominal=from_nominal,
@@ -465,14 +469,18 @@ def _on_course(centers: np.ndarray, valid: np.ndarray, spacing_mm: float) -> np.
     return valid
 
 
+def _profile(c: Cuts, fit: Keystones, q: np.ndarray, near: np.ndarray) -> np.ndarray:
+    """The points near their contours (near (m,) bool) as rows (station, x, y) (k, 3) mm, x and
+    y toward the curvature center (see :class:`SectionPass`)."""
+    s_w, s_h = c.toward_center(fit.theta)
+    return np.stack([c.sec, q[:, 0] * s_w, q[:, 1] * s_h], axis=1)[near]
+
+
 def _flank_sums(c: Cuts, fit: Keystones, q: np.ndarray, dist, inlier: np.ndarray) -> np.ndarray:
     """Regression sums (n_sec, 2, 5) of the points on the flats of the flanks and of the top and
     bottom (see :class:`SectionPass`), oriented toward the curvature center, so that stations
     pool across a bend whatever the sign of their axes."""
-    a_w = c.width_axes(fit.theta)
-    a_h = np.cross(c.t, a_w)
-    s_h = np.where(np.sum(c.curvature * a_h, 1) < 0, -1.0, 1.0)[c.sec]
-    s_w = np.where(np.sum(c.curvature * a_w, 1) < 0, -1.0, 1.0)[c.sec]
+    s_w, s_h = c.toward_center(fit.theta)
     mid = inlier & (dist.along > 0.1) & (dist.along < 0.9)
     out = np.zeros((c.n_sec, 2, 5))
     for row, (sel, along, across) in enumerate(

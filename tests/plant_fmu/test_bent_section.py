@@ -63,3 +63,25 @@ def test_profiles_scan_what_they_say(tmp_path, name):
 def test_an_unknown_profile_is_named():
     with pytest.raises(PlantError, match="realistic"):
         scanning.profile("perfect")
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_realistic_scans_read_the_bends_narrowing(tmp_path, seed):
+    """The face on the table is never seen, yet the bends' widths read within the issue's 0.05
+    mm of the swept polygon's, their mean narrowing (1.7 % here, 0.08 mm) included: the
+    mid-width plane from the mirror of the seen edge arcs (geometry.mid_plane)."""
+    from geometry.deformed_wire import bend_section_truth
+    from geometry.wire import scanned_wire
+
+    wire = dict(variables.REFERENCE_WIRE)
+    path = tmp_path / "part.stl"
+    path.write_bytes(scanning.scan_part(PART, wire, seed=seed, name="realistic"))
+    a = analyze_file(path, wire=wire).to_dict()
+    bends = [e for e in a["elements"] if e["kind"] == "B"]
+    deformation = scanning.part_deformation(PART, wire, scanning.profile("realistic").stripped_mm)
+    truth = bend_section_truth(PART, scanned_wire(wire), deformation)
+    if bends[0]["angle_deg"] > bends[1]["angle_deg"]:  # read from the other end
+        truth = truth[::-1]
+    for b, t in zip(bends, truth):
+        assert b["inner_width_mm"] == pytest.approx(t["inner_width_mm"], abs=0.05)
+        assert b["outer_width_mm"] == pytest.approx(t["outer_width_mm"], abs=0.05)
