@@ -24,6 +24,8 @@ import numpy as np
 DEPTH_MM = 0.2
 #: residuals beyond this (mm) count as this much (spikes, seams, a hole's rim)
 CLIP_MM = 0.03
+#: the bins (mm, across) of the upper arc's points whose means its shape is fitted to
+BIN_MM = 0.02
 #: offsets of the plane tried (mm) before the parabola through the best three
 D_GRID_MM = np.arange(-0.15, 0.15 + 1e-9, 0.0025)
 #: a measure needs this many points past the mirrored start of a lower arc and this standard
@@ -96,17 +98,27 @@ def _departures(
 
 def _arc_shape(v: np.ndarray, dep: np.ndarray, half_w: float) -> tuple[float, float]:
     """The upper arc's start v0 (mm, across) and radius rho (mm) that fit the departures dep
-    (k,) mm at v (k,) best (truncated squares): a coarse grid, then a fine one about its best."""
+    (k,) mm at v (k,) best (truncated squares, on their means in BIN_MM bins of v, weighted by
+    their counts): a coarse grid, then finer ones about its best."""
+    key = np.floor(v / BIN_MM).astype(int)
+    key -= key.min()
+    count = np.bincount(key)
+    held = np.flatnonzero(count)
+    w = count[held].astype(float)
+    mean_dep = np.bincount(key, weights=dep)[held] / w
+    at = (np.bincount(key, weights=v)[held] / w)[None]
 
     def best(v0s: np.ndarray, rhos: np.ndarray) -> tuple[float, float]:
         g0, g1 = np.meshgrid(v0s, rhos, indexing="ij")
-        pred = arc_departure(g0.reshape(-1, 1), g1.reshape(-1, 1), v[None])
-        cost = np.minimum((pred - dep[None]) ** 2, CLIP_MM**2).sum(axis=1)
+        pred = arc_departure(g0.reshape(-1, 1), g1.reshape(-1, 1), at)
+        cost = (w * np.minimum((pred - mean_dep) ** 2, CLIP_MM**2)).sum(axis=1)
         i = int(np.argmin(cost))
         return float(g0.reshape(-1)[i]), float(g1.reshape(-1)[i])
 
-    v0, rho = best(np.arange(half_w - 1.3, half_w - 0.2, 0.02), np.arange(0.4, 1.4, 0.05))
-    return best(np.arange(v0 - 0.02, v0 + 0.021, 0.004), np.arange(rho - 0.05, rho + 0.051, 0.01))
+    v0, rho = best(np.arange(half_w - 1.3, half_w - 0.2, 0.04), np.arange(0.4, 1.4, 0.1))
+    for step in (0.008, 0.002):  # finer grids about the best, 2.5 mm of rho per mm of v0
+        v0, rho = best(v0 + step * np.arange(-5, 6), rho + 2.5 * step * np.arange(-5, 6))
+    return v0, rho
 
 
 def mid_plane(
