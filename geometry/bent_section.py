@@ -11,8 +11,9 @@ FE keystone relation measures them, models/fe/keystone.py). Where the core's sta
 of those two faces only (the other on the table), the half width is measured from the bend's
 mid-width plane as the mirror image of its seen edge arcs places it (:mod:`geometry.mid_plane`),
 not from the stations' centers (the seen face moved in by the nominal's half size); where that
-plane is not placed, or the faces in the bending plane are too short to lay the stations'
-frames (MIN_FACE_MM), about the centers.
+plane is not placed, lies on the widening side (a bend narrows that side on average), or the
+faces in the bending plane are too short to lay the stations' frames (MIN_FACE_MM), about the
+centers.
 
 Keys (all mm or ratios, as scanned): ``inner_width_mm`` and ``outer_width_mm`` (toward and away
 from the die), ``section_height_mm`` (the side in the bending plane), ``keystone_ratio`` (inner /
@@ -92,7 +93,7 @@ def _one_sided_offset(
     """How far (mm) the mid-width plane of a bend's core stations (their across faces, row 0
     the flanks, 1 the flats) lies from their centers toward the seen face across the bending
     plane, where the stations see one of those faces only: 0 where they see both, or the
-    plane is not placed (see the module doc)."""
+    plane is not placed (see the module doc), or lies on the widening side."""
     st = cl.stations
     assert st is not None
     if (
@@ -105,4 +106,7 @@ def _one_sided_offset(
     # the station ids from 0: the plane's fit bins by station
     station = np.unique(rows[:, 0], return_inverse=True)[1]
     plane = mid_plane(station, toward, across, across_mm, extent_mm, cl.edge_radius_mm)
-    return 0.0 if plane is None else plane.d_mm
+    # a bend narrows the side across its plane on average, never widens it (the FE relation:
+    # for every wire whose across side is more than 0.065 of its extent): a plane found on the
+    # widening side is the mirror's error (down to -0.03 mm on the independent scan generators)
+    return 0.0 if plane is None else max(plane.d_mm, 0.0)
