@@ -45,7 +45,8 @@ class PureBendTask:
 class DrawTask:
     """Callable task: sample -> a 2-D rotary draw result (models.fe.draw2d); sample keys as a
     pure bend's (wire, die_radius_mm, bend_deg, axis) plus optional element, element_mm,
-    across_elements, gap_mm, clamp_mm, wiper, max_step_deg."""
+    across_elements, gap_mm, clamp_mm, wiper, max_step_deg, roller_mm, penalty_per_e, contact,
+    die_friction, die_turns."""
 
     OPTIONS = (
         "element",
@@ -55,6 +56,11 @@ class DrawTask:
         "clamp_mm",
         "wiper",
         "max_step_deg",
+        "roller_mm",
+        "penalty_per_e",
+        "contact",
+        "die_friction",
+        "die_turns",
     )
 
     def __init__(self, timeout_s: float = 3600):

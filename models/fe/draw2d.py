@@ -5,27 +5,31 @@ springback the wire beside the bent arc adds, is a question of the section's ext
 plane, not of its shape across it. So the wire here is a strip of 8-node quadrilaterals in the
 bending plane (x along the wire, y across its extent t), drawn as the machine draws it:
 
-* the bending die and the wiper: one rigid surface, the die circle of radius R + coating about
-  (0, -t/2 - R - coating) and, from its top point x = 0 on, the straight wiper face y = -t/2
-  under the tail (fixed);
-* the clamp: the wire's first ``clamp_mm`` (x < 0) held rigidly and turned with the die about its
-  axis by the bend angle (a *RIGID BODY), drawing the tail over the wiper onto the die;
+* the bending die, the circle of radius R + coating about (0, -t/2 - R - coating), and the
+  wiper: from the die's top point x = 0 on, the straight face y = -t/2 under the tail (fixed);
+* the clamp: the wire's first ``clamp_mm`` (x < 0) held by its faces and turned with the die
+  about its axis by the bend angle (one *RIGID BODY: clamp and die turn together, as on the
+  machine, so the wrapped arc rides the die), drawing the tail over the wiper onto the die;
 * the pressure die: a rigid face on the tail's outer side, y = t/2 + gap, fixed while bending;
-  the tail slides between wiper and pressure die (frictionless, penalty contact);
-* unloading: the pressure die backs off, the clamp holds its angle, the tail springs back.
+  the tail slides between wiper and pressure die (frictionless, node-to-surface penalty
+  contact), and the inner face of the tail that stays on the wiper is held on it (slides in x
+  only) from ``roller_mm`` beyond the tangent point: the guide keeps the tail straight;
+* unloading: the tools let go (contacts and the tail's hold removed), the clamp holds its
+  angle, the tail springs back.
 
 Outputs: the total springback (bend angle minus the final angle between the clamped leg and the
-tail's straight part), the arc's own springback (the curvature lost in the middle of the arc,
-times the arc: what the FMU computes with a free length 0) and the effective free length
+tail's straight part beyond the ends' reach, x >= 2.5 t), the loaded angle, the arc's own
+springback (the curvature lost in the middle of the arc, times the arc: what the FMU computes
+with a free length 0) and the effective free length
 
     L_eff = total / dk - theta / k   (mm),
 
 the straight-wire length that, bent by the recovered curvature dk of the arc, recovers what the
 ends add: the quantity the FMU's ``free_length_mm`` stands for. That split of one run needs an arc
-well beyond the ends' reach (the extent t) and more than a few elements in it; where the draw
-converges (30 deg at R 4 on 0.45 mm elements, 60 deg in increments of 0.5 deg) it scatters, and
-benchmarks/fe_draw.py reads the ends off the FMU instead: the free length at which the FMU gives
-the draw's springback. Past 10 deg that springback still moves with the load increment (README).
+well beyond the ends' reach (the extent t); benchmarks/fe_draw.py reads the ends off the FMU
+instead (the free length at which the FMU gives the draw's springback) and off the line of
+springback in the angle. With node-to-surface contact the springback is converged in the load
+increment (halving it moves it by < 0.1 %); surface-to-surface contact was not (README).
 """
 
 from __future__ import annotations
@@ -46,6 +50,13 @@ ELEMENTS_2D = ("CPE8R", "CPS8R", "CPE8", "CPS8")
 SLAB_ELEMENTS = ("C3D8I",)
 #: penalty stiffness of the contact, MPa per mm of overclosure, in multiples of E
 PENALTY_PER_E = 0.1  # 1 E chattered at the tangent point (cutbacks at 7 to 26 % of the load)
+#: node to surface: surface-to-surface contact lost springback with every load increment (30 deg
+#: at R 4: 0.79, 0.65, 0.42 deg in increments of 1.5, 0.75, 0.375 deg); node to surface gives
+#: 0.8777 and 0.8780 deg in increments of 0.36 and 0.18 deg
+CONTACT = "NODE TO SURFACE"
+#: the tail's inner face held on the wiper from this far beyond the tangent point (mm, at the
+#: end of the load; None: only the wiper and the pressure die guide it)
+ROLLER_MM = 1.0
 #: rigid facets: degrees of die arc per facet, mm of straight face per facet
 DIE_FACET_DEG = 1.5
 FACE_FACET_MM = 0.25
@@ -123,6 +134,26 @@ def die_and_wiper(geo: dict, bend_deg: float, x_end_mm: float) -> tuple[np.ndarr
     return _rigid_strip(curve, normal, 0.5)
 
 
+def turning_die(geo: dict, bend_deg: float) -> tuple[np.ndarray, np.ndarray]:
+    """The die circle as a rigid strip that turns with the clamp: from beyond the clamp's final
+    angle over the top to bend_deg + 10 deg past it, so that its turned arc still reaches past
+    the tangent point at the end of the load."""
+    r, cy = geo["die_r"], geo["axis_y"]
+    span = bend_deg + 15.0
+    phi = np.radians(
+        np.linspace(span, -bend_deg - 10.0, math.ceil((2 * bend_deg + 25) / DIE_FACET_DEG) + 1)
+    )
+    arc = np.column_stack([-r * np.sin(phi), cy + r * np.cos(phi)])
+    return _rigid_strip(arc, np.column_stack([-np.sin(phi), np.cos(phi)]), 0.5)
+
+
+def wiper_face(geo: dict, x_end_mm: float) -> tuple[np.ndarray, np.ndarray]:
+    """The fixed wiper face y = -t/2 under the tail, x in [0, x_end_mm] (rigid strip)."""
+    xs = np.linspace(0.0, x_end_mm, max(2, math.ceil(x_end_mm / FACE_FACET_MM)) + 1)
+    line = np.column_stack([xs, np.full_like(xs, -0.5 * geo["extent"])])
+    return _rigid_strip(line, np.tile([0.0, 1.0], (len(xs), 1)), 0.5)
+
+
 def pressure_die(geo: dict, gap_mm: float, x_end_mm: float) -> tuple[np.ndarray, np.ndarray]:
     """The pressure die's face y = t/2 + gap over x in [-t, x_end_mm] (rigid strip): it reaches
     back past the tangent point, so that the wire drawn onto the die leaves it by opening a gap,
@@ -198,6 +229,8 @@ def draw_parts(
     across_elements: int,
     gap_mm: float,
     wiper: bool,
+    roller_mm: float | None = None,
+    die_turns: bool = True,
 ) -> dict:
     """The meshes (wire, die and wiper, pressure die), node ids (1-based starts), the clamp's
     nodes, the contact faces and the centerline of the 2-D draw."""
@@ -212,15 +245,28 @@ def draw_parts(
         [np.linspace(-clamp_mm, 0.0, n_clamp + 1), np.linspace(0.0, geo["tail"], n_wire + 1)[1:]]
     )
     nodes, quads, grid = strip_mesh(x, np.linspace(-0.5 * t, 0.5 * t, across_elements + 1))
-    die_n, die_q = die_and_wiper(geo, bend_deg, geo["tail"] + 1.0 if wiper else 0.0)
+    if die_turns:  # as on the machine: the wrapped arc rides the die, it does not slide on it
+        die_n, die_q = turning_die(geo, bend_deg)
+        wipe_n, wipe_q = wiper_face(geo, geo["tail"] + 1.0) if wiper else (np.zeros((0, 2)), None)
+    else:  # a fixed die: the wrapped arc slides round it with the clamp
+        die_n, die_q = die_and_wiper(geo, bend_deg, geo["tail"] + 1.0 if wiper else 0.0)
+        wipe_n, wipe_q = np.zeros((0, 2)), None
+    wipe_q = np.zeros((0, 4), int) if wipe_q is None else wipe_q
     plate_n, plate_q = pressure_die(geo, gap_mm, geo["tail"] + 1.0)
-    # the clamp's jaws hold the faces (a rigid section would make a hinge at its edge that
-    # distorts the first elements beyond convergence)
+    # the clamp's jaws hold the faces (the whole section held: the same springback within
+    # 1.5 %, but the load stops with cutbacks at 21 % in 1.5 deg increments)
     faces = np.isclose(np.abs(nodes[:, 1]), 0.5 * t)
     clamp = np.flatnonzero((nodes[:, 0] <= 1e-9) & (faces | np.isclose(nodes[:, 0], -clamp_mm)))
+    # the guide holds the tail straight: the inner face's nodes that stay on the wiper (they end
+    # at x >= roller_mm) slide in x only while bending (no reverse bend of the tail in the guide)
+    inner = np.isclose(nodes[:, 1], -0.5 * t)
+    far = nodes[:, 0] >= geo["arc"] + (roller_mm or 0.0) - 1e-9
+    roller = np.flatnonzero(inner & far) if roller_mm is not None else np.zeros(0, int)
     parts = {
         "nodes": nodes, "quads": quads, "die_n": die_n, "die_q": die_q, "plate_n": plate_n,
-        "plate_q": plate_q, "clamp": clamp, "centre": grid["centre"], "layers": 1,
+        "plate_q": plate_q, "clamp": clamp, "roller": roller, "centre": grid["centre"], "layers": 1,
+        "wipe_n": wipe_n, "wipe_q": wipe_q, "die_turns": die_turns,
+        "wipe_f": _faces_facing(wipe_n, wipe_q, len(wipe_n) // 2),
         "win": _edge_faces(quads, nodes, -0.5 * t, 0.0),
         "wout": _edge_faces(quads, nodes, 0.5 * t, 0.0),
         "die_f": _faces_facing(die_n, die_q, len(die_n) // 2),
@@ -235,11 +281,13 @@ def _as_slab(parts: dict) -> dict:
     f is the hexahedron's face f + 2."""
     n_w, n_d, n_p = len(parts["nodes"]), len(parts["die_n"]), len(parts["plate_n"])
     out = dict(parts, layers=2, rigid="C3D8", centre=parts["centre"][0::2])
-    for key, n in (("quads", n_w), ("die_q", n_d), ("plate_q", n_p)):
+    tools = (("quads", n_w), ("die_q", n_d), ("plate_q", n_p), ("wipe_q", len(parts["wipe_n"])))
+    for key, n in tools:
         out[key] = _extrude(parts[key][:, :4], n)
-    for key in ("win", "wout", "die_f", "plate_f"):
+    for key in ("win", "wout", "die_f", "plate_f", "wipe_f"):
         out[key] = [(e, f"S{int(f[1:]) + 2}") for e, f in parts[key]]
-    out["clamp"] = np.concatenate([parts["clamp"], parts["clamp"] + n_w])
+    for key in ("clamp", "roller"):
+        out[key] = np.concatenate([parts[key], parts[key] + n_w])
     return out
 
 
@@ -255,6 +303,11 @@ def draw2d_deck(
     gap_mm: float,
     wiper: bool = True,
     max_step_deg: float | None = None,
+    roller_mm: float | None = ROLLER_MM,
+    penalty_per_e: float = PENALTY_PER_E,
+    contact: str = CONTACT,
+    die_friction: float | None = None,
+    die_turns: bool = True,
 ) -> tuple[str, dict]:
     """The ccx deck of the 2-D rotary draw and what the reader needs (the strip mesh)."""
     p = draw_parts(
@@ -266,53 +319,92 @@ def draw2d_deck(
         across_elements=across_elements,
         gap_mm=gap_mm,
         wiper=wiper,
+        roller_mm=roller_mm,
+        die_turns=die_turns,
     )
     slab, k = p["layers"] == 2, p["layers"]
     die0 = k * len(p["nodes"]) + 1
     plate0 = die0 + k * len(p["die_n"])
-    ref = plate0 + k * len(p["plate_n"])
+    wipe0 = plate0 + k * len(p["plate_n"])
+    ref = wipe0 + k * len(p["wipe_n"])
     e_die = len(p["quads"]) + 1
     e_plate = e_die + len(p["die_q"])
+    e_wipe = e_plate + len(p["plate_q"])
+    wiped = len(p["wipe_q"]) > 0
     xyz = _layers if slab else _3d
     lines = ["** 2-D rotary draw bending, hairpin-watch models.fe.draw2d"]
     lines += deck.nodes_block(xyz(p["nodes"]), nset="NWIRE")
     lines += deck.nodes_block(xyz(p["die_n"]), first_id=die0, nset="NDIE")
     lines += deck.nodes_block(xyz(p["plate_n"]), first_id=plate0, nset="NPLATE")
+    if wiped:
+        lines += deck.nodes_block(xyz(p["wipe_n"]), first_id=wipe0, nset="NWIPER")
     lines += deck.nodes_block(np.array([[0.0, geo["axis_y"], 0.0]] * 2), first_id=ref, nset="NREF")
     lines += _elements(p["quads"], element, "EWIRE", 1, 1)
     lines += _elements(p["die_q"], p["rigid"], "EDIE", e_die, die0)
     lines += _elements(p["plate_q"], p["rigid"], "EPLATE", e_plate, plate0)
+    if wiped:
+        lines += _elements(p["wipe_q"], p["rigid"], "EWIPER", e_wipe, wipe0)
     lines += deck.nset_block("CLAMP", p["clamp"])
+    if p["die_turns"]:  # the die is part of the clamp's rigid body
+        die_ids = np.arange(die0, plate0) - 1
+        lines += deck.nset_block("TURNING", np.concatenate([p["clamp"], die_ids]))
+    if len(p["roller"]):
+        lines += deck.nset_block("ROLLER", p["roller"])
     if slab:
         lines += deck.nset_block("PSTRAIN", np.setdiff1d(np.unique(p["quads"]), p["clamp"]))
     lines += _surface("WIN", p["win"], 1) + _surface("WOUT", p["wout"], 1)
     lines += _surface("DIE", p["die_f"], e_die) + _surface("PLATE", p["plate_f"], e_plate)
+    if wiped:
+        lines += _surface("WIPER", p["wipe_f"], e_wipe)
     table = deck.swift_table(wire.swift_k_mpa, wire.swift_eps0, wire.swift_n)
     lines += deck.material("CU", wire.youngs_modulus_gpa, wire.poisson, table)
     lines += ["*MATERIAL, NAME=TOOL", "*ELASTIC", "210000, 0.3"]
-    for elset, mat in (("EWIRE", "CU"), ("EDIE", "TOOL"), ("EPLATE", "TOOL")):
+    sections = [("EWIRE", "CU"), ("EDIE", "TOOL"), ("EPLATE", "TOOL")]
+    for elset, mat in sections + ([("EWIPER", "TOOL")] if wiped else []):
         lines += [f"*SOLID SECTION, ELSET={elset}, MATERIAL={mat}", "1."]
-    lines += [f"*RIGID BODY, NSET=CLAMP, REF NODE={ref}, ROT NODE={ref + 1}"]
-    lines += [
-        "*SURFACE INTERACTION, NAME=SI",
-        "*SURFACE BEHAVIOR, PRESSURE-OVERCLOSURE=LINEAR",
-        f"{PENALTY_PER_E * 1000.0 * wire.youngs_modulus_gpa:.6g}",
-    ]
-    for pair in ("WIN, DIE", "WOUT, PLATE"):
-        lines += ["*CONTACT PAIR, INTERACTION=SI, TYPE=SURFACE TO SURFACE", pair]
-    fixed = ["NDIE, 1, 3", "NPLATE, 1, 3", f"{ref}, 1, 3", f"{ref + 1}, 1, 2", "PSTRAIN, 3, 3"]
-    lines += ["*BOUNDARY", *(fixed if slab else [f[:-1] + "2" for f in fixed[:4]])]
+    body = "TURNING" if p["die_turns"] else "CLAMP"
+    lines += [f"*RIGID BODY, NSET={body}, REF NODE={ref}, ROT NODE={ref + 1}"]
+    stiff = penalty_per_e * 1000.0 * wire.youngs_modulus_gpa
+    lines += _interaction("SI", stiff)
+    die_si = "SI"
+    if die_friction is not None:  # Coulomb friction on the die and the wiper
+        lines += _interaction("SIF", stiff, die_friction)
+        die_si = "SIF"
+    pairs = {"WIN, DIE": die_si, "WOUT, PLATE": "SI"} | ({"WIN, WIPER": die_si} if wiped else {})
+    for pair, si in pairs.items():
+        lines += [f"*CONTACT PAIR, INTERACTION={si}, TYPE={contact}", pair]
+    tools = ["NPLATE"] + (["NWIPER"] if wiped else []) + ([] if p["die_turns"] else ["NDIE"])
+    fixed = [f"{n}, 1, 3" for n in tools] + [f"{ref}, 1, 3", f"{ref + 1}, 1, 2"]
+    fixed = fixed + ["PSTRAIN, 3, 3"] if slab else [f[:-1] + "2" for f in fixed]
+    lines += ["*BOUNDARY", *fixed]
     theta = math.radians(bend_deg)
-    lines += _steps(ref + 1, theta, max_step_deg)
+    lines += _steps(ref + 1, theta, max_step_deg, fixed if len(p["roller"]) else None, list(pairs))
     ids = {"nodes": p["nodes"], "centre": p["centre"], "theta": theta}
     return "\n".join(lines) + "\n", {**ids, "elements": len(p["quads"])}
 
 
-def _steps(rot_node: int, theta_rad: float, max_step_deg: float | None = None) -> list[str]:
+def _interaction(name: str, stiff_mpa_per_mm: float, friction: float | None = None) -> list[str]:
+    """A penalty contact interaction (linear pressure-overclosure), optionally with Coulomb
+    friction whose stick slope is the same penalty."""
+    lines = [f"*SURFACE INTERACTION, NAME={name}", "*SURFACE BEHAVIOR, PRESSURE-OVERCLOSURE=LINEAR"]
+    lines.append(f"{stiff_mpa_per_mm:.6g}")
+    if friction is not None:
+        lines += ["*FRICTION", f"{friction:g}, {stiff_mpa_per_mm:.6g}"]
+    return lines
+
+
+def _steps(
+    rot_node: int,
+    theta_rad: float,
+    max_step_deg: float | None = None,
+    roller_fixed: list[str] | None = None,
+    pairs: tuple | list = ("WIN, DIE", "WOUT, PLATE"),
+) -> list[str]:
     """Load: the clamp turns by theta; unload: the tools let go (the contact pairs removed:
     springback opens the bend away from the die, and a pressure die backed off chattered on
     the separating tail), the clamp holds its angle."""
     out = ["*NODE PRINT, NSET=NWIRE, FREQUENCY=100000", "U"]
+    out += ["*NODE PRINT, NSET=NREF, FREQUENCY=100000", "RF"]
     most = MAX_INCREMENT
     if max_step_deg is not None:
         most = min(most, max_step_deg / math.degrees(theta_rad))
@@ -321,9 +413,14 @@ def _steps(rot_node: int, theta_rad: float, max_step_deg: float | None = None) -
         "*STATIC",
         f"{min(0.005, most):.6g}, 1.0, 1e-8, {most:.6g}",
     ]
-    lines += ["*BOUNDARY", f"{rot_node}, 3, 3, {theta_rad:.12g}", *out, "*END STEP"]
+    lines += ["*BOUNDARY", f"{rot_node}, 3, 3, {theta_rad:.12g}"]
+    if roller_fixed is not None:
+        lines += ["ROLLER, 2, 2"]
+    lines += [*out, "*END STEP"]
     lines += ["*STEP, NLGEOM, INC=20000", "*STATIC", "0.1, 1.0, 1e-8, 0.25"]
-    for pair in ("WIN, DIE", "WOUT, PLATE"):
+    if roller_fixed is not None:  # the guide lets go of the tail with the contacts
+        lines += ["*BOUNDARY, OP=NEW", *roller_fixed, f"{rot_node}, 3, 3, {theta_rad:.12g}"]
+    for pair in pairs:
         lines += ["*MODEL CHANGE, TYPE=CONTACT PAIR, REMOVE", pair]
     return [*lines, *out, "*END STEP"]
 
@@ -403,6 +500,23 @@ def read_draw(dat: Path, ids: dict, geo: dict) -> dict:
     }
 
 
+def load_increments(sta: Path, bend_deg: float) -> dict:
+    """The load step's converged increments from ccx's .sta file: how many, and their median
+    and largest size in degrees of die (what the automatic stepping actually took)."""
+    inc = []
+    for line in Path(sta).read_text().splitlines():
+        cols = line.split()
+        if len(cols) == 7 and cols[0] == "1" and cols[2].isdigit():  # "3U": a cut back attempt
+            inc.append(float(cols[6]) * bend_deg)
+    if not inc:
+        return {"increments": 0, "increment_deg_median": math.nan, "increment_deg_max": math.nan}
+    return {
+        "increments": len(inc),
+        "increment_deg_median": float(np.median(inc)),
+        "increment_deg_max": float(max(inc)),
+    }
+
+
 def rotary_draw_2d(
     wire: Wire,
     die_radius_mm: float,
@@ -416,16 +530,25 @@ def rotary_draw_2d(
     gap_mm: float = 0.02,
     wiper: bool = True,
     max_step_deg: float | None = None,
+    roller_mm: float | None = ROLLER_MM,
+    penalty_per_e: float = PENALTY_PER_E,
+    contact: str = CONTACT,
+    die_friction: float | None = None,
+    die_turns: bool = True,
     work_dir: Path | None = None,
     timeout_s: float = 3600,
 ) -> dict:
     """One 2-D rotary draw bend (module docstring). element: CPE8 / CPE8R (plane strain, a wide
     section) or CPS8 / CPS8R (plane stress, a narrow one); the rest of the mesh and the guide's
     gap as named; max_step_deg: the most degrees of die per load increment (None: 5 % of the
-    load; 30 deg and beyond stall at the tangent point in 5 % increments, run at 0.5 deg: 60 deg
-    at R 4). Returns springback_deg, arc_springback_deg, free_length_mm, the loaded and
-    final angles between the legs, the loaded radius of the arc's centerline, the run's time.
-    FeError when ccx does not converge."""
+    load; ccx's automatic stepping may take less); roller_mm: where the tail's hold on the wiper
+    begins (None: the wiper and the pressure die alone); penalty_per_e, contact: the contact
+    (surface-to-surface is not converged in the increment); die_friction: Coulomb friction on
+    the die and wiper (None: frictionless); die_turns: the die turns with the clamp (False: a
+    fixed die the wrapped arc slides round). Returns springback_deg, arc_springback_deg,
+    free_length_mm, the loaded and final angles between the legs, the loaded radius of the arc's
+    centerline, the load increments taken (increments, increment_deg_median, _max), the run's
+    time. FeError when ccx does not converge."""
     if axis not in AXES:
         raise FeError(f"bend axis must be 'h' or 'w', got {axis!r}")
     if not 0 < bend_deg <= 120:
@@ -442,11 +565,17 @@ def rotary_draw_2d(
         gap_mm=gap_mm,
         wiper=wiper,
         max_step_deg=max_step_deg,
+        roller_mm=roller_mm,
+        penalty_per_e=penalty_per_e,
+        contact=contact,
+        die_friction=die_friction,
+        die_turns=die_turns,
     )
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="fe-draw2d-") as tmp:
         run_dir = Path(work_dir) if work_dir is not None else Path(tmp)
         dat = ccx.run(text, run_dir, name="draw2d", threads=1, timeout_s=timeout_s)
         out = read_draw(dat, ids, geo)
+        out.update(load_increments(dat.with_suffix(".sta"), bend_deg))
     out.update({"elements": int(ids["elements"]), "run_s": time.perf_counter() - t0})
     return out

@@ -170,24 +170,31 @@ def test_a_2d_draw_of_bad_input_is_a_one_line_error():
 
 
 @needs_ccx
-def test_a_drawn_bend_wraps_the_die_and_springs_back_about_as_the_beam_says(fmu_path):
-    """The 2-D rotary draw with die contact, checked against what it was not built from: the
-    loaded arc lies on the die (its centerline radius is rho, less the inward shift of the
-    thickened inner side), the tail stands at the die's angle under load (the guide holds it),
-    and the springback is the beam FMU's of the same bend to within what plane strain and the
-    ends make of it (the benchmark, benchmarks/fe_draw.py, measures those)."""
+def test_a_coarse_draw_is_converged_in_its_load_increment_and_within_the_fmus_ends(fmu_path):
+    """The 2-D rotary draw with die contact (0.9 mm elements, 10 deg at R 4 mm) twice, in load
+    increments of at most 0.5 and 0.25 deg of die: halving the increment moves the springback
+    by less than 3 % (surface-to-surface contact lost 18 to 50 % per halving); the guide holds
+    the tail at the die's angle under load; and the springback, checked against the beam FMU it
+    was not built from, lies between the FMU's arc alone (free length 0: the ends add to it)
+    and the FMU with 2 mm of free length."""
     from models.fe.draw2d import rotary_draw_2d
     from plant_fmu.driver import Bender
 
-    res = rotary_draw_2d(Wire(), 4.0, 20.0, "h")
-    rho = 4.0 + 0.1 + 2.36 / 2
-    assert res["loaded_radius_mm"] == pytest.approx(rho, rel=0.03)
-    assert res["loaded_angle_deg"] == pytest.approx(20.0, abs=0.3)
+    coarse, fine = (
+        rotary_draw_2d(Wire(), 4.0, 10.0, "h", element_mm=0.9, max_step_deg=step)
+        for step in (0.5, 0.25)
+    )
+    assert fine["increment_deg_max"] <= 0.25 + 1e-6 < coarse["increment_deg_max"]
+    assert fine["springback_deg"] == pytest.approx(coarse["springback_deg"], rel=0.03)
+    assert fine["loaded_angle_deg"] == pytest.approx(10.0, abs=0.01)
+    assert fine["final_angle_deg"] < fine["loaded_angle_deg"]  # unloading opens the bend
     with Bender(fmu_path) as bender:
-        bender.set_machine(True, free_length_mm=0.0)
-        arc = bender.bend_part([{"bend_deg": 20.0, "die_radius_mm": 4.0, "axis": "h"}])[0]
-    assert 0.8 * arc["springback_deg"] < res["springback_deg"] < 1.6 * arc["springback_deg"]
-    assert res["final_angle_deg"] < res["loaded_angle_deg"]  # unloading opens the bend
+        fmu = []
+        for free_mm in (0.0, 2.0):
+            bender.set_machine(True, free_length_mm=free_mm)
+            op = {"bend_deg": 10.0, "die_radius_mm": 4.0, "axis": "h"}
+            fmu.append(bender.bend_part([op])[0]["springback_deg"])
+    assert fmu[0] < fine["springback_deg"] < fmu[1]
 
 
 def test_a_2d_draw_caps_its_load_increments_in_degrees_of_die():
