@@ -1,0 +1,208 @@
+"""Robustness sweep of the geometry model on the virtual cell's realistic scanner (issue 9):
+rejects (with their reasons), misreads (element kinds, bend axes) and the worst error per bend.
+
+    .venv/bin/python benchmarks/geometry_sweep.py [--seeds 30] [--first 400] [--cloud]
+        [--cases paper:4.50x2.36,spatial:3.20x2.80,...] [--rejects DIR] [--jsonl FILE]
+
+Scans: plant_fmu.scanning's realistic profile (the FE keystone relation, stripped ends, three
+views from above, seams, spikes, noise, holes, a random pose), mesh (binary STL) unless --cloud,
+analyzed with the nominal wire, as the daemon does. Truth: the design the part was swept from,
+never the section fit. --rejects DIR: also the loop's rejected scans copied there with their
+design and the virtual cell's record (:func:`reject_scans`). Per scan one line (and one JSON
+row to --jsonl); then per case the count of rejects and misreads and the worst |error| per bend
+(angle, inner radius) and per straight (length).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+#: the paper's three wires and a nearer-square one, conductor sizes and edge radius, mm
+WIRES = {
+    "4.50x2.36": {"width_mm": 4.5, "height_mm": 2.36, "edge_radius_mm": 0.7, "coating_mm": 0.1},
+    "3.20x2.80": {"width_mm": 3.2, "height_mm": 2.8, "edge_radius_mm": 0.7, "coating_mm": 0.1},
+    "5.00x2.00": {"width_mm": 5.0, "height_mm": 2.0, "edge_radius_mm": 0.6, "coating_mm": 0.1},
+    "3.00x2.80": {"width_mm": 3.0, "height_mm": 2.8, "edge_radius_mm": 0.7, "coating_mm": 0.1},
+}
+PARTS = {"paper": "paper_3x60", "spatial": "spatial_4bend"}
+DEFAULT_CASES = ",".join(f"{p}:{w}" for p in PARTS for w in list(WIRES)[:3])
+
+
+def per_element_errors(measured: list[dict], truth: list[dict]) -> list[dict[str, float]]:
+    """|measured - true| per element in the same order (kinds equal): bends' angle_deg and
+    radius_mm, straights' length_mm."""
+    out = []
+    for m, t in zip(measured, truth):
+        if t["kind"] == "B":
+            out.append(
+                {
+                    "angle_deg": abs(m["angle_deg"] - t["angle_deg"]),
+                    "radius_mm": abs(m["radius_mm"] - t["radius_mm"]),
+                }
+            )
+        else:
+            out.append({"length_mm": abs(m["length_mm"] - t["length_mm"])})
+    return out
+
+
+def analyze_scan(path: Path, elements: list[dict], wire: dict, pose: np.ndarray | None) -> dict:
+    """One scan file analyzed with the nominal wire and scored against its bent elements ->
+    {"rejected": reason or None, "misread": what or None, "per_element": [...], "rms": mm}."""
+    from geometry.analyze import analyze_file
+    from geometry.elements import reverse_elements
+    from geometry.errors import ScanError
+    from geometry.truth import centerline_rms_mm, true_features
+    from geometry.wire import scanned_wire
+
+    try:
+        a = analyze_file(path, wire=wire)
+    except ScanError as exc:
+        return {"rejected": str(exc), "misread": None, "per_element": [], "rms": float("nan")}
+
+    def pattern(els: list) -> list[str]:
+        return [e["kind"] + e.get("axis", "") for e in els]
+
+    wire_mm = scanned_wire(wire)
+    fwd = true_features(elements, wire_mm)["elements"]
+    rev = true_features(reverse_elements(elements), wire_mm)["elements"]
+    candidates = [t for t in (fwd, rev) if pattern(t) == pattern(a.elements)]
+    if not candidates:
+        return {
+            "rejected": None,
+            "misread": f"read {''.join(pattern(a.elements))}, design {''.join(pattern(fwd))}",
+            "per_element": [],
+            "rms": float("nan"),
+        }
+    # along the design either way: the reversed truth's errors read back to front
+    errs = min(
+        (per_element_errors(a.elements, t)[:: 1 if t is fwd else -1] for t in candidates),
+        key=lambda es: sum(v for e in es for v in e.values()),
+    )
+    rms = (
+        float("nan")
+        if pose is None
+        else centerline_rms_mm(a.centerline_mm, elements, wire_mm, pose)
+    )
+    return {"rejected": None, "misread": None, "per_element": errs, "rms": rms}
+
+
+def synthetic_scans(cases: list[str], seeds: range, cloud: bool):
+    """(case label, seed, elements, wire, writer) for each case and seed; writer(dir) -> (path,
+    pose) writes the realistic profile's scan."""
+    from geometry import accuracy, scanner
+    from plant_fmu.scanning import scan_result
+
+    for case in cases:
+        part, wire_name = case.split(":")
+        els = accuracy.CASES[PARTS[part]][0]
+        wire = WIRES[wire_name]
+        for seed in seeds:
+
+            def write(tmp: Path, els=els, wire=wire, seed=seed):
+                res, _ = scan_result(els, wire, seed=seed, name="realistic", point_cloud=cloud)
+                path = scanner.write_scan(res, tmp / ("scan.ply" if cloud else "scan.stl"))
+                return path, res.pose
+
+            yield case, seed, els, wire, write
+
+
+def reject_scans(folder: Path):
+    """The same for loop scans copied with their records (`<name>.stl` beside
+    `<name>.design.json`, the design file, and `<name>.truth.json`, the virtual cell's record
+    of the part: true wire, the FMU's final angles and centerline radii); no pose (no
+    centerline RMS)."""
+    from plant_fmu.cell import bent_elements
+
+    for path in sorted(folder.glob("*.stl")):
+        design_file, truth_file = (path.with_suffix(f".{k}.json") for k in ("design", "truth"))
+        if not (design_file.exists() and truth_file.exists()):
+            continue
+        design = json.loads(design_file.read_text())
+        record = json.loads(truth_file.read_text())[0]
+        results = [
+            {"final_angle_deg": a, "final_radius_mm": r}
+            for a, r in zip(record["final_angle_deg"], record["final_radius_mm"])
+        ]
+        part = bent_elements(design["elements"], results, record["wire"])
+        yield f"loop:{path.stem}", 0, part, design["wire"], lambda tmp, p=path: (p, None)
+
+
+def summarize(rows: list[dict[str, Any]]) -> None:
+    """Per case: scans, rejects, misreads, worst per element (index along the design)."""
+    by_case: dict[str, list[dict]] = defaultdict(list)
+    for r in rows:
+        by_case[r["case"]].append(r)
+    print("\nsummary (realistic profile, independent scan generators):")
+    for case, rs in by_case.items():
+        rej = [r for r in rs if r["rejected"]]
+        mis = [r for r in rs if r["misread"]]
+        read = [r for r in rs if r["per_element"]]
+        print(f"  {case}: {len(rs)} scans, {len(rej)} rejected, {len(mis)} misread")
+        for r in rej + mis:
+            print(f"    {r['case']} seed {r['seed']}: {r['rejected'] or r['misread']}")
+        if not read:
+            continue
+        n = len(read[0]["per_element"])
+        for k in range(n):
+            keys = read[0]["per_element"][k].keys()
+            worst = {q: max(r["per_element"][k][q] for r in read) for q in keys}
+            seed_at = {q: max(read, key=lambda r: r["per_element"][k][q])["seed"] for q in keys}
+            text = ", ".join(f"{q} {v:.4f} (seed {seed_at[q]})" for q, v in worst.items())
+            print(f"    element {k + 1}: {text}")
+        rms = [r["rms"] for r in read]
+        print(f"    centerline rms: max {max(rms):.4f}, median {np.median(rms):.4f} mm")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=30)
+    ap.add_argument("--first", type=int, default=400)
+    ap.add_argument("--cases", default=DEFAULT_CASES)
+    ap.add_argument("--cloud", action="store_true")
+    ap.add_argument("--rejects", type=Path)
+    ap.add_argument("--jsonl", type=Path)
+    args = ap.parse_args()
+    scans: list = []
+    if args.cases:
+        seeds = range(args.first, args.first + args.seeds)
+        scans.append(synthetic_scans(args.cases.split(","), seeds, args.cloud))
+    if args.rejects:
+        scans.append(reject_scans(args.rejects))
+    rows = []
+    out = args.jsonl.open("a") if args.jsonl else None
+    for source in scans:
+        for case, seed, els, wire, write in source:
+            with tempfile.TemporaryDirectory() as tmp:
+                path, pose = write(Path(tmp))
+                r = {"case": case, "seed": seed, **analyze_scan(path, els, wire, pose)}
+            rows.append(r)
+            worst = {
+                q: max((e.get(q, 0.0) for e in r["per_element"]), default=float("nan"))
+                for q in ("angle_deg", "radius_mm", "length_mm")
+            }
+            status = r["rejected"] or r["misread"] or "ok"
+            print(
+                f"{case} seed {seed}: angle {worst['angle_deg']:.4f} radius "
+                f"{worst['radius_mm']:.4f} length {worst['length_mm']:.4f} rms {r['rms']:.4f}: "
+                f"{status}",
+                flush=True,
+            )
+            if out:
+                out.write(json.dumps(r) + "\n")
+                out.flush()
+    summarize(rows)
+
+
+if __name__ == "__main__":
+    main()
