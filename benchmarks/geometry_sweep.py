@@ -41,7 +41,7 @@ DEFAULT_CASES = ",".join(f"{p}:{w}" for p in PARTS for w in list(WIRES)[:3])
 
 def per_element_errors(measured: list[dict], truth: list[dict]) -> list[dict[str, float]]:
     """|measured - true| per element in the same order (kinds equal): bends' angle_deg and
-    radius_mm, straights' length_mm."""
+    radius_mm (and the measured radius_se_mm), straights' length_mm."""
     out = []
     for m, t in zip(measured, truth):
         if t["kind"] == "B":
@@ -49,6 +49,8 @@ def per_element_errors(measured: list[dict], truth: list[dict]) -> list[dict[str
                 {
                     "angle_deg": abs(m["angle_deg"] - t["angle_deg"]),
                     "radius_mm": abs(m["radius_mm"] - t["radius_mm"]),
+                    # the fillet fit's own standard error: what the scan pins
+                    "radius_se_mm": float(m.get("radius_se_mm", float("nan"))),
                 }
             )
         else:

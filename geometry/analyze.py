@@ -134,21 +134,57 @@ def _orient(cl: WireCenterline, elems_fwd: list[Element]) -> bool:
 
 
 def _elements_of(cl: WireCenterline) -> list[Element]:
-    """The design elements along the centerline's direction. A bend region whose straights
-    turn by less than MIN_BEND_DEG between them is none: a wobble of the centerline that the
-    curvature's segmentation took for one (merged into the straights around it)."""
+    """The design elements along the centerline's direction, the curvature's segmentation
+    corrected by what the elements show (:func:`_merged`, up to MERGE_ROUNDS times)."""
     regs = regions(cl)
     elems = extract_elements(cl, regs)[0]
-    turns = [e["angle_deg"] for e in elems if e["kind"] == "B"]
-    flat = [k for k, a in enumerate(turns) if min(a % 360.0, -a % 360.0) < MIN_BEND_DEG]
-    if not flat:
-        return elems
+    for _ in range(MERGE_ROUNDS):
+        merged = _merged(regs, elems)
+        if merged is None:
+            break
+        regs = merged
+        elems = extract_elements(cl, regs)[0]
+    return elems
+
+
+#: how often the segmentation is corrected by the elements it gave
+MERGE_ROUNDS = 3
+#: a turn below this whose fillet has no positive inner radius is a kink of the centerline, deg
+KINK_DEG = 3.0
+
+
+def _merged(regs: list[Region], elems: list[Element]) -> list[Region] | None:
+    """The regions corrected, or None (nothing to correct):
+
+    - a bend whose straights turn by less than MIN_BEND_DEG between them, or by less than
+      KINK_DEG with a fillet of no positive inner radius, is none: a wobble of the centerline
+      that the curvature's segmentation took for one (merged into the straights around it);
+    - two bends with a straight of negative length between them (their fillets overlap) are
+      one: a bend whose curvature the segmentation split (a one-sided scan's 5.00 x 2.00 part
+      read a 60 deg bend as 5.9 and 60.0 deg with -0.8 mm between them).
+    """
+    turns = bends(elems)
     bend_at = [i for i, r in enumerate(regs) if r.kind == "B"]
+    flat = [
+        k
+        for k, b in enumerate(turns)
+        if (a := min(b["angle_deg"] % 360.0, -b["angle_deg"] % 360.0)) < MIN_BEND_DEG
+        or (a < KINK_DEG and b["radius_mm"] <= 0.0)
+    ]
+    out = list(regs)
     for k in reversed(flat):
         i = bend_at[k]
-        if 0 < i < len(regs) - 1:  # S B S -> one S
-            regs[i - 1 : i + 2] = [Region("S", regs[i - 1].i0, regs[i + 1].i1)]
-    return extract_elements(cl, regs)[0]
+        if 0 < i < len(out) - 1:  # S B S -> one S
+            out[i - 1 : i + 2] = [Region("S", out[i - 1].i0, out[i + 1].i1)]
+    if flat:
+        return out
+    bend_el = [i for i, e in enumerate(elems) if e["kind"] == "B"]
+    for k in range(len(bend_el) - 1):
+        if sum(_length_mm(e) for e in elems[bend_el[k] + 1 : bend_el[k + 1]]) < 0.0:
+            i, j = bend_at[k], bend_at[k + 1]
+            out[i : j + 1] = [Region("B", out[i].i0, out[j].i1)]
+            return out
+    return None
 
 
 def analyze_points(

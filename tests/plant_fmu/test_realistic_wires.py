@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import pytest
 
-from geometry import scanner
+from geometry import accuracy, scanner
 from geometry.analyze import analyze_file
 from plant_fmu import cell, scanning
 
@@ -117,5 +117,52 @@ def test_a_wide_wire_seen_from_one_side_reads_its_three_bends(tmp_path):
         if d["kind"] == "B":
             assert abs(m["angle_deg"] - d["angle_deg"]) < 0.05, (m, d)
             assert abs(m["radius_mm"] - d["radius_mm"]) < 0.1, (m, d)
+        else:
+            assert abs(m["length_mm"] - d["length_mm"]) < 0.15, (m, d)
+
+
+#: two loop scans of the realistic world read with a false bend (branch ctl3's loop, seed 0;
+#: the truth records in virtual-cell.jsonl: the batch's true wire, the FMU's final angles and
+#: centerline radii, the scan seed): the 5.00 x 2.00 paper part's bend 2 split into 5.9 and
+#: 60.0 deg with a straight of -0.8 mm between them, and the 3-D part with a 1.8 deg "bend" of
+#: inner radius -0.43 mm in its first 20 mm straight (which read bend 2 2 deg off)
+LOOP_PAPER_WIRE = {"width_mm": 4.985, "height_mm": 2.018, "edge_radius_mm": 0.6, "coating_mm": 0.1}
+LOOP_SPATIAL_WIRE = {"width_mm": 4.52, "height_mm": 2.345, "edge_radius_mm": 0.7, "coating_mm": 0.1}
+SPATIAL_DESIGN, SPATIAL_NOMINAL = accuracy.CASES["spatial_4bend"]  # the 3-D part
+LOOP_SCANS = {
+    "paper-5.00x2.00-run6-part4": (
+        PAPER,
+        WIDE_NOMINAL,
+        LOOP_PAPER_WIRE,
+        (60.15511700608535, 60.15083356610533, 60.1453223890599),
+        (5.216130438513032,) * 3,
+        3874178897,
+    ),
+    "spatial-run2-part3": (
+        SPATIAL_DESIGN,
+        SPATIAL_NOMINAL,
+        LOOP_SPATIAL_WIRE,
+        (59.9968433247657, 75.01208884707451, 44.99144587780125, 30.017028817484206),
+        (5.3863508016207575, 4.413241674750827, 9.5678617746916, 5.435292350799088),
+        1907602044,
+    ),
+}
+
+
+@pytest.mark.parametrize("name", sorted(LOOP_SCANS))
+def test_a_loop_scan_once_read_with_a_false_bend_reads_its_design(tmp_path, name):
+    """The loop's scan rebuilt bit for bit from its record, analyzed with the design's wire as
+    the daemon does: the design's elements and axes, each bend within issue 9's 0.05 deg, the
+    straights within 0.15 mm."""
+    design, nominal, wire, angles, radii, seed = LOOP_SCANS[name]
+    results = [{"final_angle_deg": a, "final_radius_mm": r} for a, r in zip(angles, radii)]
+    part = cell.bent_elements(design, results, wire)
+    (tmp_path / "part.stl").write_bytes(cell.scan_bytes(part, wire, seed=seed, profile="realistic"))
+    a = analyze_file(tmp_path / "part.stl", wire=nominal)
+    got = a.elements if _pattern(a.elements) == _pattern(part) else a.elements[::-1]
+    assert _pattern(got) == _pattern(part), _pattern(a.elements)
+    for m, d in zip(got, part):
+        if d["kind"] == "B":
+            assert abs(m["angle_deg"] - d["angle_deg"]) < 0.05, (m, d)
         else:
             assert abs(m["length_mm"] - d["length_mm"]) < 0.15, (m, d)
