@@ -151,6 +151,9 @@ def _elements_of(cl: WireCenterline) -> list[Element]:
 MERGE_ROUNDS = 3
 #: a turn below this whose fillet has no positive inner radius is a kink of the centerline, deg
 KINK_DEG = 3.0
+#: a bend turning less than JOIN_DEG within JOIN_MM of another is that bend's start or end,
+#: which the segmentation split off (deg, mm)
+JOIN_DEG, JOIN_MM = 10.0, 5.0
 
 
 def _merged(regs: list[Region], elems: list[Element]) -> list[Region] | None:
@@ -159,9 +162,11 @@ def _merged(regs: list[Region], elems: list[Element]) -> list[Region] | None:
     - a bend whose straights turn by less than MIN_BEND_DEG between them, or by less than
       KINK_DEG with a fillet of no positive inner radius, is none: a wobble of the centerline
       that the curvature's segmentation took for one (merged into the straights around it);
-    - two bends with a straight of negative length between them (their fillets overlap) are
-      one: a bend whose curvature the segmentation split (a one-sided scan's 5.00 x 2.00 part
-      read a 60 deg bend as 5.9 and 60.0 deg with -0.8 mm between them).
+    - two bends with a straight of negative length between them (their fillets overlap), or
+      of less than JOIN_MM where one turns less than JOIN_DEG, are one: a bend whose curvature
+      the segmentation split (a one-sided scan's 5.00 x 2.00 part read a 60 deg bend as 5.9
+      and 60.0 deg with -0.8 mm between them, a 3-D part's 60 deg bend as 7.1 and 53.1 deg
+      with 3.2 mm between them).
     """
     turns = bends(elems)
     bend_at = [i for i, r in enumerate(regs) if r.kind == "B"]
@@ -180,7 +185,9 @@ def _merged(regs: list[Region], elems: list[Element]) -> list[Region] | None:
         return out
     bend_el = [i for i, e in enumerate(elems) if e["kind"] == "B"]
     for k in range(len(bend_el) - 1):
-        if sum(_length_mm(e) for e in elems[bend_el[k] + 1 : bend_el[k + 1]]) < 0.0:
+        between = sum(_length_mm(e) for e in elems[bend_el[k] + 1 : bend_el[k + 1]])
+        slight = min(abs(turns[k]["angle_deg"]), abs(turns[k + 1]["angle_deg"])) < JOIN_DEG
+        if between < 0.0 or (between < JOIN_MM and slight):
             i, j = bend_at[k], bend_at[k + 1]
             out[i : j + 1] = [Region("B", out[i].i0, out[j].i1)]
             return out

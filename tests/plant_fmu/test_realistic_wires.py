@@ -121,15 +121,22 @@ def test_a_wide_wire_seen_from_one_side_reads_its_three_bends(tmp_path):
             assert abs(m["length_mm"] - d["length_mm"]) < 0.15, (m, d)
 
 
-#: two loop scans of the realistic world read with a false bend (branch ctl3's loop, seed 0;
+#: loop scans of the realistic world read with a false bend (branch ctl3's loops, seed 0;
 #: the truth records in virtual-cell.jsonl: the batch's true wire, the FMU's final angles and
 #: centerline radii, the scan seed): the 5.00 x 2.00 paper part's bend 2 split into 5.9 and
-#: 60.0 deg with a straight of -0.8 mm between them, and the 3-D part with a 1.8 deg "bend" of
-#: inner radius -0.43 mm in its first 20 mm straight (which read bend 2 2 deg off)
+#: 60.0 deg with a straight of -0.8 mm between them, a 3-D part with a 1.8 deg "bend" of
+#: inner radius -0.43 mm in its first 20 mm straight (which read bend 2 2 deg off), and one
+#: whose bend 1 read as 7.1 and 53.1 deg with 3.2 mm between them
 LOOP_PAPER_WIRE = {"width_mm": 4.985, "height_mm": 2.018, "edge_radius_mm": 0.6, "coating_mm": 0.1}
 LOOP_SPATIAL_WIRE = {"width_mm": 4.52, "height_mm": 2.345, "edge_radius_mm": 0.7, "coating_mm": 0.1}
 SPATIAL_DESIGN, SPATIAL_NOMINAL = accuracy.CASES["spatial_4bend"]  # the 3-D part
+LOOP_SPLIT = (  # its true wire, final angles and centerline radii
+    {"width_mm": 4.485, "height_mm": 2.378, "edge_radius_mm": 0.7, "coating_mm": 0.1},
+    (60.18528556497522, 75.25158447307702, 45.199665342575734, 30.17702913928618),
+    (5.39003986146344, 4.389902489228664, 9.550321212175168, 5.409611215181418),
+)
 LOOP_SCANS = {
+    "spatial-identify-run6-part4": (SPATIAL_DESIGN, SPATIAL_NOMINAL, *LOOP_SPLIT, 2825519065),
     "paper-5.00x2.00-run6-part4": (
         PAPER,
         WIDE_NOMINAL,
