@@ -72,6 +72,8 @@ class Result:
     moves: dict[str, float] = field(default_factory=dict)
     seconds: float = 0.0
     rejected: int = 0  # scans the daemon rejected (each replaced by another part)
+    events: list[dict] = field(default_factory=list)  # misloads, bad scans: :func:`decompose`
+    rejects: list[str] = field(default_factory=list)  # each rejected scan: "file: reason"
 
 
 def cases() -> dict[str, tuple[Path, dict | None]]:
@@ -82,17 +84,22 @@ def cases() -> dict[str, tuple[Path, dict | None]]:
     return out
 
 
-def moves(daemon, cell, program: dict, record: dict, scratch: Path) -> tuple[float, float]:
+def moves(
+    daemon, cell, program: dict, record: dict, scratch: Path
+) -> tuple[float, float, dict | None]:
     """How far one event part moved the next program's die angles: (against the run without
-    the part, against the run with the same part made right). The daemon's own closing, made
-    again from its journal; the right part bent, scanned and measured like any other (nan when
-    the daemon could not read that scan: the realistic scanner may miss a bend)."""
+    the part, against the run with the same part made right, the decomposition of the second:
+    :func:`decompose`, None when the daemon could not read the right scan). The daemon's own
+    closing, made again from its journal; the right part bent, scanned and measured like any
+    other (the second nan when the daemon could not read that scan: the realistic scanner may
+    miss a bend)."""
     from hairpin_watch.matching import MatchError
     from hairpin_watch.rejects import BadScan
 
     run, name = int(program["run"]), record["file"]
     processor = daemon.processor
-    actual = processor.reclose(run).step.bend_deg
+    closed = processor.reclose(run)
+    actual = closed.step.bend_deg
     without = processor.reclose(run, [name]).step.bend_deg
     data, _ = cell.make_part(program, int(record["part"]), clean=True)
     path = scratch / f"clean-{name}"
@@ -100,11 +107,52 @@ def moves(daemon, cell, program: dict, record: dict, scratch: Path) -> tuple[flo
     try:
         deviation = processor.deviation_of(path)
     except (MatchError, BadScan):
-        return float(np.max(np.abs(actual - without))), float("nan")
+        return float(np.max(np.abs(actual - without))), float("nan"), None
     finally:
         path.unlink()
-    right = processor.reclose(run, replaced={name: deviation}).step.bend_deg
-    return float(np.max(np.abs(actual - without))), float(np.max(np.abs(actual - right)))
+    right = processor.reclose(run, replaced={name: deviation})
+    event = decompose(processor, run, name, closed, right, deviation)
+    return (
+        float(np.max(np.abs(actual - without))),
+        float(np.max(np.abs(actual - right.step.bend_deg))),
+        event,
+    )
+
+
+def decompose(processor, run: int, name: str, closed, right, deviation_deg) -> dict:
+    """What one event part cost against the same part made right, on the bend that moved most
+    (``benchmarks/loop_fast.event_cost``: the run mean's term and the gain's), with the part's
+    deviations (n,) deg as read and as read made right, which of its bends were left out, the
+    run means (n,) with it and made right; and the move split in two by a closing between
+    them, the part as read with only its left-out bends as read made right: ``fill`` (the
+    closing with the part against that one: what filling its left-out bends in cost, the
+    control's part) and ``reread`` (that one against the part made right: its other bends read
+    differently in the scan made right, the scanner's and the geometry model's part; 0 with
+    the ideal scanner)."""
+    from loop_fast import event_cost
+
+    from hairpin_watch.journal import row_json
+    from hairpin_watch.r2r import LastProgram
+
+    row = processor.journal.run_row(run, processor.part)
+    last = LastProgram.from_json(row_json(row, "state"), processor.reference_deg)
+    rows = processor.journal.accepted_parts(run, processor.part)
+    index = [r["name"] for r in rows].index(name)
+    read = json.loads(rows[index]["features"])["deviation_deg"]
+    cost = event_cost(closed, right, last.state, processor.config.settings)
+    out = closed.stats.bends_out[index]
+    between = processor.reclose(run, replaced={name: np.where(out, deviation_deg, read)})
+    return {
+        **cost,
+        "fill": float(np.max(np.abs(closed.step.bend_deg - between.step.bend_deg))),
+        "reread": float(np.max(np.abs(between.step.bend_deg - right.step.bend_deg))),
+        "run": run,
+        "read_deg": [float(v) for v in read],
+        "right_deg": [float(v) for v in deviation_deg],
+        "bends_out": [bool(v) for v in closed.stats.bends_out[index]],
+        "mean_deg": closed.stats.mean_deg.tolist(),
+        "mean_right_deg": right.stats.mean_deg.tolist(),
+    }
 
 
 def run_case(case: str, law: str, identify: bool, args: argparse.Namespace) -> Result:
@@ -138,6 +186,8 @@ def run_case(case: str, law: str, identify: bool, args: argparse.Namespace) -> R
         bend_deg = []
         moved = {"misload": 0.0, "bad": 0.0, "misload_cost": 0.0, "bad_cost": 0.0}
         rejected = 0
+        events: list[dict] = []
+        rejects: list[str] = []
         with (
             Daemon(cell_dir) as daemon,
             VirtualCell(
@@ -158,14 +208,17 @@ def run_case(case: str, law: str, identify: bool, args: argparse.Namespace) -> R
                 program = json.loads((cell_dir / "params" / NEXT_NAME).read_text())
                 assert program["run"] == run, (program["run"], run)
                 bend_deg.append([op["bend_deg"] for op in program["operations"]])
-                records, replaced = bend_run(daemon, cell, program, args.parts)
+                records, replaced = bend_run(daemon, cell, program, args.parts, rejects)
                 rejected += replaced
                 for kind, key in (("misload", "misload_deg"), ("bad", "scan_error_deg")):
                     for record in records:
                         if any(record[key]):
-                            left_out, cost = moves(daemon, cell, program, record, root)
+                            left_out, cost, event = moves(daemon, cell, program, record, root)
                             moved[kind] = max(moved[kind], left_out)
                             moved[f"{kind}_cost"] = np.nanmax([moved[f"{kind}_cost"], cost])
+                            if event is not None:
+                                what = {"misload": "misload", "bad": "bad scan"}[kind]
+                                events.append({"case": case, "seed": seed, "kind": what, **event})
         truth = truth_per_run(read_truth(cell_dir))
     return Result(
         case=case,
@@ -177,16 +230,19 @@ def run_case(case: str, law: str, identify: bool, args: argparse.Namespace) -> R
         moves=moved,
         seconds=time.perf_counter() - t0,
         rejected=rejected,
+        events=events,
+        rejects=rejects,
     )
 
 
 MAX_REPLACED = 6  # per run: more rejected scans than that is a broken scanner, not a loop
 
 
-def bend_run(daemon, cell, program: dict, parts: int) -> tuple[list[dict], int]:
+def bend_run(daemon, cell, program: dict, parts: int, rejects: list[str]) -> tuple[list[dict], int]:
     """The run's parts bent, scanned and taken by the daemon; a rejected scan is replaced by
     another part (the next part number) until ``parts`` are accepted. Returns the records of
-    the accepted parts and the number replaced."""
+    the accepted parts and the number replaced; appends each rejected file and why to
+    ``rejects``."""
     records, replaced, part = [], 0, 0
     while len(records) < parts:
         if replaced > MAX_REPLACED:
@@ -198,6 +254,7 @@ def bend_run(daemon, cell, program: dict, parts: int) -> tuple[list[dict], int]:
             records.append(record)
         else:
             replaced += 1
+            rejects.append(f"{record['file']}: {outcome.reason}")
         part += 1
     return records, replaced
 
@@ -368,6 +425,9 @@ def main() -> int:
     parser.add_argument("--plot", default=str(REPO / "samples" / "controllers.png"))
     parser.add_argument("--json", default=None, help="also write the raw results here")
     parser.add_argument(
+        "--moves", type=int, default=0, help="the N worst misloads and bad scans, decomposed"
+    )
+    parser.add_argument(
         "--control",
         default="",
         help="numeric [control] settings beside the defaults, e.g. level_gain=0.3,drift_gain=0.05",
@@ -401,6 +461,8 @@ def main() -> int:
             line(f"{res.case:<10} {label(res.law, res.identify)}", s)
             + f"  [{res.seconds:.0f} s{rejected}]"
         )
+        for reject in res.rejects:
+            print(f"    rejected {reject}")
     print()
     print("over the cases (worst of each; rms: root mean square over the cases):")
     for (law, ident), scores in scored.items():
@@ -408,6 +470,11 @@ def main() -> int:
         print(line(label(law, ident), worst) + f"  (rms worst case {worst['rms_max']:.3f})")
         for text in bounds_lines(worst):
             print(text)
+    if args.moves:
+        from loop_fast import print_events
+
+        print("misloads and bad scans against the part made right (worst, decomposed):")
+        print_events([e for r in results for e in r.events], args.moves)
     if args.json:
         Path(args.json).write_text(json.dumps([r.__dict__ for r in results]))
     print(f"plot: {plot(results, Path(args.plot))}")

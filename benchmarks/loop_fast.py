@@ -50,6 +50,7 @@ def run_case(
     model_cache: dict,
     runs: int = 12,
     events: list | None = None,
+    scan_sd_deg: float = SCAN_SD_DEG,
 ):
     """One case through the stand-in loop: per run the true mean deviation (n,) of the parts
     bent right (misloads aside). ``events``: a list to append each misload's and bad scan's
@@ -93,7 +94,7 @@ def run_case(
                     bent = np.array([r["final_angle_deg"] for r in results]) - reference
                     if not any(plan.misload_deg):
                         right.append(bent)
-                    noise = rng.normal(0.0, SCAN_SD_DEG, len(reference))
+                    noise = rng.normal(0.0, scan_sd_deg, len(reference))
                     measured.append(bent + np.array(plan.scan_error_deg) + noise)
                     kind = "misload" if any(plan.misload_deg) else "bad scan"
                     if events is not None and (any(plan.misload_deg) or any(plan.scan_error_deg)):
@@ -168,6 +169,12 @@ def print_events(events: list[dict], worst: int) -> None:
             f"  {kind}: {len(chosen)} events, against the part made right: largest move "
             f"{moved.max():.4f} deg, 90 % within {np.quantile(moved, 0.9):.4f}, above "
             f"{bound} deg {np.mean(moved > bound):.0%}"
+            + (
+                f"; largest fill {max(e['fill'] for e in chosen):.4f}, reread "
+                f"{max(e['reread'] for e in chosen):.4f}"
+                if "fill" in chosen[0]
+                else ""
+            )
         )
         for e in chosen[:worst]:
             print(
@@ -177,6 +184,18 @@ def print_events(events: list[dict], worst: int) -> None:
                 f"{e['g_r']:.2f}, se {e['se_a']:.4f}/{e['se_r']:.4f}, change "
                 f"{e['change_a']}/{e['change_r']}; with the part / made right)"
             )
+            if "read_deg" in e:  # the real loop's: the part as read, its run's means
+                print(
+                    "      part read "
+                    + " ".join(
+                        f"{'*' if o else ''}{v:+.4f}" for v, o in zip(e["read_deg"], e["bends_out"])
+                    )
+                    + "  made right "
+                    + " ".join(f"{v:+.4f}" for v in e["right_deg"])
+                    + "  run mean change "
+                    + " ".join(f"{a - b:+.4f}" for a, b in zip(e["mean_deg"], e["mean_right_deg"]))
+                    + f"  (* left out); of the move: fill {e['fill']:.4f}, reread {e['reread']:.4f}"
+                )
 
 
 def figures(truth: np.ndarray) -> tuple[float, float, float]:
@@ -201,6 +220,12 @@ def main() -> int:
     parser.add_argument(
         "--moves", type=int, default=None, help="the misloads' and bad scans' costs, N worst"
     )
+    parser.add_argument(
+        "--scan-sd",
+        type=float,
+        default=SCAN_SD_DEG,
+        help="sd of a scan's reading error per bend, deg (independent bend to bend)",
+    )
     args = parser.parse_args()
     warnings.filterwarnings("ignore", category=RuntimeWarning)
     cache: dict = {}
@@ -212,7 +237,17 @@ def main() -> int:
         events: list | None = None if args.moves is None else []
         for seed in range(0, 10 * args.seeds, 10):
             scores = [
-                figures(run_case(case, settings, seed, args.world, cache, events=events))
+                figures(
+                    run_case(
+                        case,
+                        settings,
+                        seed,
+                        args.world,
+                        cache,
+                        events=events,
+                        scan_sd_deg=args.scan_sd,
+                    )
+                )
                 for case in loop.cases()
             ]
             run1 += [s[0] for s in scores]
