@@ -3,7 +3,7 @@
     nice -n 10 .venv/bin/python benchmarks/loop.py [--runs 12] [--parts 6] [--jobs 2]
         [--world realistic] [--laws eq1,ewma,dewma] [--identify off,on] [--cases ...]
         [--plot samples/controllers.png] [--control level_gain=0.3,drift_gain=0.05]
-        [--scanner ideal|realistic] [--seed 0]
+        [--scanner ideal|realistic] [--seed 0] [--moves 6] [--json FILE]
 
 For each case (the paper's part on its three wires, and the 3-D part samples/designs/
 spatial_4bend.json) and each controller (eq. 1 at gain 1, the paper's; EWMA; double EWMA; the
@@ -33,7 +33,11 @@ not read it) is replaced by another part, as an operator would, and counted. Sco
   bend (three changes in a row)
 
 Prints a line per case and controller, then one per controller over the cases and the bounds of
-issue 10; writes the plot (true mean deviation per run, per case and controller).
+issue 10; writes the plot (true mean deviation per run, per case and controller). Each rejected
+scan is named with the daemon's reason. ``--moves N``: the N worst misloads and bad scans,
+decomposed (:func:`decompose`: the run mean's term and the gain's, the part as read and made
+right, the move split into what filling its left-out bends in cost and what its other bends,
+read again in the scan made right, cost).
 """
 
 from __future__ import annotations

@@ -13,13 +13,12 @@ import json
 
 import numpy as np
 import pytest
+from maderight import event_lines, moves
 
 from hairpin_watch import demo
-from hairpin_watch.config import load_config
 from hairpin_watch.demoreport import truth_by_run
 from hairpin_watch.design import load_design
 from hairpin_watch.journal import Journal
-from hairpin_watch.processor import ScanProcessor
 from plant_fmu.truth import read_truth
 from plant_fmu.world import WORLDS_DIR
 
@@ -27,6 +26,7 @@ RUNS = 8
 CHANGE_RUN = 5
 MISLOAD = (2, 1)  # run, part
 BAD_SCAN = (3, 4)
+SEED = 1
 
 
 @pytest.fixture(scope="module")
@@ -39,11 +39,7 @@ def loop(tmp_path_factory):
         .replace("share = 0.04 ", "share = 0.0 ")
     )
     assert edited.count("share = 0.0 ") == 2 and f"from_run = {CHANGE_RUN}" in edited
-    edited += (
-        f"\n[[event]]\nkind = 'misload'\nrun = {MISLOAD[0]}\npart = {MISLOAD[1]}\nbend = 1\n"
-        f"angle_deg = 0.8\n\n[[event]]\nkind = 'bad-scan'\nrun = {BAD_SCAN[0]}\n"
-        f"part = {BAD_SCAN[1]}\nbend = 0\nangle_deg = 3.0\n"
-    )
+    edited += event_lines([("misload", *MISLOAD, 1, 0.8), ("bad-scan", *BAD_SCAN, 0, 3.0)])
     world = folder / "world.toml"
     world.write_text(edited)
     design = demo.make_design(demo.PAPER_DESIGN, None, folder / "design.json")
@@ -55,7 +51,7 @@ def loop(tmp_path_factory):
         runs=RUNS,
         parts_per_run=6,
         batch_changes=[],
-        seed=1,
+        seed=SEED,
         progress=lines.append,
         run_timeout_s=200.0,
         world=str(world),
@@ -65,46 +61,6 @@ def loop(tmp_path_factory):
 
 def _truth(result) -> np.ndarray:
     return np.array([result.truth[r].mean_deviation_deg for r in range(RUNS)])
-
-
-def _moves(cell_dir, world, run: int, part: int) -> tuple[float, float]:
-    """How far scan ``part`` of run ``run`` moved the next program's die angles: against the
-    closing without it, and against the closing with the same part made right instead (bent
-    again without its misload and scanned without its scan error, same scatter, wear, noise
-    and pose). The daemon's own closing, made again from its journal."""
-    from hairpin_watch.cellfolder import virtual_cell_setup
-    from plant_fmu.cell import VirtualCell
-    from plant_fmu.world import load_world
-
-    config = load_config(cell_dir)
-    setup = virtual_cell_setup(cell_dir)
-    name = f"{setup['part_name']}_run-{run}_{part}.stl"
-    program = json.loads(demo.program_path(cell_dir, run).read_text())
-    wire = {**setup["wire"], **setup["material"]}
-    with VirtualCell(
-        cell_dir,
-        setup["elements"],
-        wire,
-        part_name=setup["part_name"],
-        seed=1,
-        world=load_world(str(world)),
-        log=lambda line: None,
-    ) as cell:  # the loop's cell: demo.run_wire's seed and world, the default scanner
-        data, _ = cell.make_part(program, part, clean=True)
-    made_right = cell_dir / f"right-{name}"
-    made_right.write_bytes(data)
-    with Journal(config.journal_path, read_only=True) as journal:
-        processor = ScanProcessor(config, load_design(config.design_path), journal)
-        with_it = processor.reclose(run).step.bend_deg
-        without = processor.reclose(run, [name]).step.bend_deg
-        right = processor.reclose(run, replaced={name: processor.deviation_of(made_right)})
-    made_right.unlink()
-    program = json.loads(demo.program_path(cell_dir, run + 1).read_text())
-    assert [op["bend_deg"] for op in program["operations"]] == pytest.approx(with_it, abs=1e-6)
-    return (
-        float(np.max(np.abs(with_it - without))),
-        float(np.max(np.abs(with_it - right.step.bend_deg))),
-    )
 
 
 def test_every_run_was_made_scanned_and_measured(loop):
@@ -159,7 +115,7 @@ def test_misload_and_bad_scan_are_left_out_and_cost_no_more_than_the_bounds(loop
         scans = {s["name"]: s for s in program["scans"]}
         assert scans[name]["left_out"] and "from the run's median" in scans[name]["reason"]
         assert "other bends count" in scans[name]["reason"]
-        without, against_right = _moves(cell, result.cell_dir.parent / "world.toml", run, part)
+        without, against_right = moves(cell, cell.parent / "world.toml", SEED, run, part)
         assert against_right <= bound, (name, against_right)
         assert without <= 0.02, (name, without)
 
