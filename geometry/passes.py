@@ -161,12 +161,17 @@ def box_pass(c: Cuts, carry: Carry, name: str) -> Carry:
     valid &= ~((ext[:, 0] > 1.6 * 2 * hw0) | (ext[:, 1] > 1.6 * 2 * hh0))
     if carry.nominal is not None:
         # a section seen from one side: its box lies toward what was seen; a box short of
-        # the wire along both sides (a corner's patch, no face's strip) shows too little to
-        # place it at all (bridged instead)
+        # the wire along both sides (a corner's patch) shows too little to place it at all
+        # (bridged instead)
         size = (2.0 * carry.nominal[0], 2.0 * carry.nominal[1])
         center = toward_unseen(c.uv, c.sec, center, theta, ext, size)
         patch = (ext[:, 0] < 0.75 * size[0]) & (ext[:, 1] < 0.75 * size[1])
-        valid &= ~(patch & (ext[:, 1] > 0.25 * size[1]))
+        strip = patch & (ext[:, 1] <= 0.25 * size[1])
+        valid &= ~(patch & ~strip)
+        # so is a face's strip (a box thin across: its center sits on that face and laid a
+        # paper part's bend 1.7 mm off), between placed boxes only: a strip at an end of
+        # the course has nothing to bridge it from (bridging it moved a leg's end)
+        valid &= ~(strip & _between(valid & ~strip))
     centers = c.centers(center)
     iv = np.flatnonzero(valid)
     if len(iv) > 9:
@@ -181,6 +186,15 @@ def box_pass(c: Cuts, carry: Carry, name: str) -> Carry:
     return Carry(
         poly, carry.alive, c.samples, c.width_axes(theta), None, (hw0, hh0), None, carry.nominal
     )
+
+
+def _between(placed: np.ndarray) -> np.ndarray:
+    """(n,) bool: the cuts strictly between the first and the last placed (n,) bool one."""
+    out = np.zeros_like(placed)
+    ids = np.flatnonzero(placed)
+    if len(ids):
+        out[ids[0] + 1 : ids[-1]] = True
+    return out
 
 
 def first_start(c: Cuts, nominal: Section | None, name: str) -> tuple[Start, np.ndarray]:

@@ -130,6 +130,7 @@ def test_a_wide_wire_seen_from_one_side_reads_its_three_bends(tmp_path):
 LOOP_PAPER_WIRE = {"width_mm": 4.985, "height_mm": 2.018, "edge_radius_mm": 0.6, "coating_mm": 0.1}
 LOOP_SPATIAL_WIRE = {"width_mm": 4.52, "height_mm": 2.345, "edge_radius_mm": 0.7, "coating_mm": 0.1}
 SPATIAL_DESIGN, SPATIAL_NOMINAL = accuracy.CASES["spatial_4bend"]  # the 3-D part
+PAPER_DESIGN, PAPER_NOMINAL = accuracy.CASES["paper_3x60"]  # the paper's part, 4.50 x 2.36
 LOOP_SPLIT = (  # its true wire, final angles and centerline radii
     {"width_mm": 4.485, "height_mm": 2.378, "edge_radius_mm": 0.7, "coating_mm": 0.1},
     (60.18528556497522, 75.25158447307702, 45.199665342575734, 30.17702913928618),
@@ -161,7 +162,46 @@ def test_a_loop_scan_once_read_with_a_false_bend_reads_its_design(tmp_path, name
     """The loop's scan rebuilt bit for bit from its record, analyzed with the design's wire as
     the daemon does: the design's elements and axes, each bend within issue 9's 0.05 deg, the
     straights within 0.15 mm."""
-    design, nominal, wire, angles, radii, seed = LOOP_SCANS[name]
+    _reads_its_design(tmp_path, *LOOP_SCANS[name])
+
+
+#: loop scans of the realistic world rejected by the coverage contract (branch ctl3's loops,
+#: seeds 10 and 20; the truth records as above): the box passes took cuts that see one face's
+#: strip for boxes, whose centers sit on that face, and laid the course 1.5 to 1.7 mm off
+#: through the bend ("bend 3: 5 % of its section seen", "bend 2: 3 % of its section seen");
+#: both from one batch's wire (its height as the record has it: the bytes differ with 2.345)
+LOOP_STRIP_WIRE = {**LOOP_SPATIAL_WIRE, "height_mm": 2.3449999999999998}
+LOOP_STRIP_SCANS = {
+    "paper-4.50x2.36-run4-part4": (
+        PAPER_DESIGN,
+        PAPER_NOMINAL,
+        LOOP_STRIP_WIRE,
+        (60.01695353012427, 60.01142260107025, 60.007162075503324),
+        (5.384797462798885, 5.384797462798885, 5.384797462798884),
+        3381259175,
+    ),
+    "spatial-run4-part4": (
+        SPATIAL_DESIGN,
+        SPATIAL_NOMINAL,
+        LOOP_STRIP_WIRE,
+        (59.9785011220402, 74.97435375375156, 44.98082384850802, 29.976827331848842),
+        (5.386670987447514, 4.413390516778714, 9.568697881700983, 5.435503083826296),
+        3823957254,
+    ),
+}
+
+
+@pytest.mark.parametrize("name", sorted(LOOP_STRIP_SCANS))
+def test_a_loop_scan_once_rejected_for_a_strip_reads_its_design(tmp_path, name):
+    """The same for loop scans whose bend lost its sections to a face's strip in the box
+    passes: the design's elements and axes, the angles and straights within issue 9's bounds."""
+    _reads_its_design(tmp_path, *LOOP_STRIP_SCANS[name])
+
+
+def _reads_its_design(tmp_path, design, nominal, wire, angles, radii, seed) -> None:
+    """The part bent with these final angles and centerline radii on this true wire, scanned
+    by the realistic scanner with this seed and analyzed with the nominal wire, reads the
+    design's elements and axes (either direction), bends within 0.05 deg, straights 0.15 mm."""
     results = [{"final_angle_deg": a, "final_radius_mm": r} for a, r in zip(angles, radii)]
     part = cell.bent_elements(design, results, wire)
     (tmp_path / "part.stl").write_bytes(cell.scan_bytes(part, wire, seed=seed, profile="realistic"))
