@@ -51,7 +51,8 @@ MIN_SECTION_COVERAGE = 0.3
 STRAIGHT_KAPPA = 0.02
 DIMENSIONS = ("width_mm", "height_mm")
 #: a gap of invalid cuts up to this long is bridged by a cubic, a longer one by the last course
-HERMITE_MAX_MM = 8.0
+#: (8 mm kept a tight bend's 9 mm gap on the box passes' course, 0.7 to 0.9 mm off the wire)
+HERMITE_MAX_MM = 12.0
 #: how far from the polyline's ends a cut may meet an end face, mm
 END_ZONE_MM = 8.0
 #: Tukey clips (mm) of the Gauss-Newton steps: the first section pass (from the boxes), later

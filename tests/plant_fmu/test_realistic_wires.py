@@ -198,6 +198,37 @@ def test_a_loop_scan_once_rejected_for_a_strip_reads_its_design(tmp_path, name):
     _reads_its_design(tmp_path, *LOOP_STRIP_SCANS[name])
 
 
+#: loop scans of the realistic world rejected by the coverage contract (branch ctl3's loops,
+#: seed 10: "bend 2: 22 % of its section seen", "bend 1: 25 %"): where traced (the 3-D part),
+#: a section pass left a tight bend's 9 mm gap of invalid cuts on the box passes' course, 0.7
+#: to 0.9 mm off the wire, and no later pass found it
+LOOP_GAP_SCANS = {
+    "spatial-run5-part3": (
+        SPATIAL_DESIGN,
+        SPATIAL_NOMINAL,
+        LOOP_STRIP_WIRE,
+        (60.02803615301186, 75.01602789867708, 45.01827436968865, 30.007074735885304),
+        (5.383587753773078, 4.411957035380678, 9.560647844488749, 5.433473593786717),
+        1504900000,
+    ),
+    "paper-5.00x2.00-run2-part4": (
+        PAPER_DESIGN,
+        WIDE_NOMINAL,
+        {**LOOP_PAPER_WIRE, "width_mm": 5.02, "height_mm": 1.985},
+        (60.03071312326106, 60.02660153396569, 60.02093835904284),
+        (5.209844336204094, 5.209844336204094, 5.209844336204093),
+        206067936,
+    ),
+}
+
+
+@pytest.mark.parametrize("name", sorted(LOOP_GAP_SCANS))
+def test_a_loop_scan_once_rejected_for_a_long_gap_reads_its_design(tmp_path, name):
+    """The same for loop scans whose bend's gap of invalid cuts kept a course off the wire:
+    the design's elements and axes, the angles and straights within issue 9's bounds."""
+    _reads_its_design(tmp_path, *LOOP_GAP_SCANS[name])
+
+
 def _reads_its_design(tmp_path, design, nominal, wire, angles, radii, seed) -> None:
     """The part bent with these final angles and centerline radii on this true wire, scanned
     by the realistic scanner with this seed and analyzed with the nominal wire, reads the
