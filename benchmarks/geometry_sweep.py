@@ -122,9 +122,9 @@ def synthetic_scans(cases: list[str], seeds: range, cloud: bool):
 def reject_scans(folder: Path):
     """The same for loop scans copied with their records (`<name>.stl` beside
     `<name>.design.json`, the design file, and `<name>.truth.json`, the virtual cell's record
-    of the part: true wire, the FMU's final angles and centerline radii); no pose (no
-    centerline RMS)."""
-    from plant_fmu.cell import bent_elements
+    of the part: true wire, the FMU's final angles and centerline radii, the world's scan
+    error, which the scan shows); no pose (no centerline RMS)."""
+    from plant_fmu.cell import bent_elements, scanned_elements
 
     for path in sorted(folder.glob("*.stl")):
         design_file, truth_file = (path.with_suffix(f".{k}.json") for k in ("design", "truth"))
@@ -137,6 +137,7 @@ def reject_scans(folder: Path):
             for a, r in zip(record["final_angle_deg"], record["final_radius_mm"])
         ]
         part = bent_elements(design["elements"], results, record["wire"])
+        part = scanned_elements(part, record.get("scan_error_deg", ()))
         yield f"loop:{path.stem}", 0, part, design["wire"], lambda tmp, p=path: (p, None)
 
 
