@@ -21,6 +21,7 @@ from scipy.signal import savgol_filter
 from scipy.spatial import cKDTree
 
 from geometry.bend_axes import quarter_turns, section_angles
+from geometry.course import fill_gaps, in_line, on_course
 from geometry.cuts import Cuts
 from geometry.errors import ScanError
 from geometry.faces import MIN_POOLED, by_faces
@@ -50,9 +51,6 @@ MIN_SECTION_COVERAGE = 0.3
 #: a cut counts as a straight's for the reference section below this curvature, 1/mm
 STRAIGHT_KAPPA = 0.02
 DIMENSIONS = ("width_mm", "height_mm")
-#: a gap of invalid cuts up to this long is bridged by a cubic, a longer one by the last course
-#: (8 mm kept a tight bend's 9 mm gap on the box passes' course, 0.7 to 0.9 mm off the wire)
-HERMITE_MAX_MM = 12.0
 #: how far from the polyline's ends a cut may meet an end face, mm
 END_ZONE_MM = 8.0
 #: Tukey clips (mm) of the Gauss-Newton steps: the first section pass (from the boxes), later
@@ -281,9 +279,9 @@ def section_pass(
     valid = _valid_cuts(c, fit, dist.sd, cov, r) & placed
     if valid.sum() < 10:
         raise ScanError(_few_sections_reason(cov, name))
-    valid &= _in_line(fit.theta, valid, c.spacing_mm)
+    valid &= in_line(fit.theta, valid, c.spacing_mm)
     centers = c.centers(fit.center)
-    valid = _on_course(centers, valid, c.spacing_mm)
+    valid = on_course(centers, valid, c.spacing_mm)
     a_w = c.width_axes(fit.theta)
     lo, hi = np.flatnonzero(valid)[[0, -1]]
     filled = fill_gaps(c.samples, centers, valid)
@@ -409,79 +407,6 @@ def _valid_cuts(c: Cuts, fit: Keystones, res: np.ndarray, cov: Coverage, r: floa
         & (deep_frac < 0.05)
         & (cov.fraction >= MIN_SECTION_COVERAGE)
     )
-
-
-def fill_gaps(samples: np.ndarray, centers: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    """The next polyline's points (k, 3) mm from the first valid station to the last: the valid
-    stations' centers (n, 3), and across a gap of invalid ones a cubic (Hermite) from the last
-    valid center to the next, tangent to the course on either side (a gap longer than
-    HERMITE_MAX_MM: the samples, shifted by the offsets at its ends). So a bend whose sections a
-    pass could not fit keeps its turn (a chord would cut its corner, and the next cuts through
-    it would be oblique), and a straight its line. samples (n, 3) mm: the cuts' samples, whose
-    spacing parameterizes the cubic."""
-    iv = np.flatnonzero(valid)
-    idx = np.arange(iv[0], iv[-1] + 1)
-    out = centers[idx].copy()
-    arc = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(samples, axis=0), axis=1))]
-    gaps = np.flatnonzero(np.diff(iv) > 1)
-    for g in gaps:
-        i0, i1 = iv[g], iv[g + 1]
-        if arc[i1] - arc[i0] > HERMITE_MAX_MM:  # a long gap keeps the last pass's course
-            u = ((arc[i0 + 1 : i1] - arc[i0]) / (arc[i1] - arc[i0]))[:, None]
-            shift = (1 - u) * (centers[i0] - samples[i0]) + u * (centers[i1] - samples[i1])
-            out[i0 + 1 - idx[0] : i1 - idx[0]] = samples[i0 + 1 : i1] + shift
-            continue
-        t0 = _course_tangent(centers, iv, int(g), -1)
-        t1 = _course_tangent(centers, iv, int(g) + 1, +1)
-        p0, p1 = centers[i0], centers[i1]
-        span = float(np.linalg.norm(p1 - p0))
-        u = ((arc[i0 + 1 : i1] - arc[i0]) / max(arc[i1] - arc[i0], 1e-9))[:, None]
-        h00, h10 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u
-        h01, h11 = -2 * u**3 + 3 * u**2, u**3 - u**2
-        out[i0 + 1 - idx[0] : i1 - idx[0]] = h00 * p0 + h10 * span * t0 + h01 * p1 + h11 * span * t1
-    return out
-
-
-def _course_tangent(centers: np.ndarray, iv: np.ndarray, k: int, side: int) -> np.ndarray:
-    """The unit direction of travel (3,) at the valid station iv[k], from it and the valid
-    stations up to 4 before it (side -1) or after it (side +1)."""
-    j = iv[max(k - 4, 0)] if side < 0 else iv[min(k + 4, len(iv) - 1)]
-    d = centers[iv[k]] - centers[j] if side < 0 else centers[j] - centers[iv[k]]
-    if np.linalg.norm(d) < 1e-9:
-        d = centers[iv[min(k + 1, len(iv) - 1)]] - centers[iv[max(k - 1, 0)]]
-    return d / max(float(np.linalg.norm(d)), 1e-12)
-
-
-def _in_line(theta: np.ndarray, valid: np.ndarray, spacing_mm: float) -> np.ndarray:
-    """Stations (n,) bool whose section angle theta (n,) rad lies within 30 deg (mod 180) of
-    the running median of the valid ones' over 5 mm: a near-square section fitted turned by a
-    quarter (its width taken for its height) is no section of this wire."""
-    iv = np.flatnonzero(valid)
-    if len(iv) < 5:
-        return np.ones(len(theta), bool)
-    doubled = np.unwrap(2.0 * theta[iv])
-    half = max(int(round(2.5 / spacing_mm)), 1)
-    pad = np.pad(doubled, half, mode="edge")
-    med = np.median(np.lib.stride_tricks.sliding_window_view(pad, 2 * half + 1), axis=1)
-    ref = np.interp(np.arange(len(theta)), iv, med)
-    dev = (2.0 * theta - ref + np.pi) % (2.0 * np.pi) - np.pi  # doubled: mod 180 deg
-    return np.abs(dev) < np.radians(60.0)
-
-
-def _on_course(centers: np.ndarray, valid: np.ndarray, spacing_mm: float) -> np.ndarray:
-    """valid (n,) without the centers (n, 3) mm off the smooth course of their neighbours (a bad
-    cut: few points, strays)."""
-    valid = valid.copy()
-    iv = np.flatnonzero(valid)
-    if len(iv) > 15:
-        # cubic over ~1.5 mm: follows arcs and their ends to ~0.01 mm
-        win = min(max(int(round(0.75 / spacing_mm)) * 2 + 1, 5), (len(iv) // 2) * 2 - 1)
-        sm = savgol_filter(centers[iv], win, 3, axis=0, mode="interp")
-        dev = np.linalg.norm(centers[iv] - sm, axis=1)
-        # (a cubic over more than ~2 mm departs from a tight bend: lenient at coarse spacing)
-        lim = max(6.0 * float(np.median(dev)), 0.04 if win * spacing_mm <= 2.0 else 0.3)
-        valid[iv[dev > lim]] = False
-    return valid
 
 
 def _profile(c: Cuts, fit: Keystones, q: np.ndarray, near: np.ndarray) -> np.ndarray:
