@@ -31,6 +31,7 @@ the check that finds it. Any other exception is a defect of the analysis and pro
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -259,8 +260,8 @@ def _covered(elems: list[Element], name: str) -> None:
     for k, b in enumerate(bends(elems), start=1):
         seen = b.get("section_coverage", float("nan"))
         if seen < MIN_SECTION_COVERAGE:  # (nan: no station in its arc, nothing to judge)
-            raise ScanError(
-                f"{name}: bend {k}: {100 * seen:.0f} % of its section seen, "
+            raise ScanError(  # the figure rounded down: 29.7 % is not "30 % seen, 30 % needed"
+                f"{name}: bend {k}: {math.floor(100 * seen)} % of its section seen, "
                 f"{100 * MIN_SECTION_COVERAGE:.0f} % needed"
             )
 

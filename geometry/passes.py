@@ -335,7 +335,7 @@ def _few_sections_reason(cov: Coverage, name: str) -> str:
     seen = float(np.median(cov.fraction)) if len(cov.fraction) else 0.0
     if seen < MIN_SECTION_COVERAGE:
         return (
-            f"{name}: {100 * seen:.0f} % of the wire's section seen, "
+            f"{name}: {math.floor(100 * seen)} % of the wire's section seen, "
             f"{100 * MIN_SECTION_COVERAGE:.0f} % needed"
         )
     return f"{name}: the sections do not fit a rectangular wire"

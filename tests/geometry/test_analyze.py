@@ -135,3 +135,15 @@ def test_straight_wire_is_one_straight(tmp_path):
     a = analyze_file(scanner.write_scan(result, tmp_path / "straight.stl"))
     assert [e["kind"] for e in a.elements] == ["S"]
     assert a.elements[0]["length_mm"] == pytest.approx(80.0, abs=0.1)
+
+
+def test_a_bend_just_short_of_the_coverage_contract_says_so_in_its_figure():
+    """29.7 % seen is rejected as "29 % of its section seen, 30 % needed", never "30 %"."""
+    from geometry.analyze import _covered
+    from geometry.errors import ScanError
+
+    bend = {"kind": "B", "angle_deg": 60.0, "radius_mm": 4.0, "axis": "h", "rotation_deg": 0.0}
+    elems = [{"kind": "S", "length_mm": 10.0}, {**bend, "section_coverage": 0.297}]
+    with pytest.raises(ScanError, match=r"^x\.stl: bend 1: 29 % of its section seen, 30 % needed$"):
+        _covered(elems, "x.stl")
+    _covered([{**bend, "section_coverage": 0.30}], "x.stl")  # at the line: measured
