@@ -120,15 +120,17 @@ def synthetic_scans(cases: list[str], seeds: range, cloud: bool):
 
 
 def reject_scans(folder: Path):
-    """The same for loop scans copied with their records (`<name>.stl` beside
-    `<name>.design.json`, the design file, and `<name>.truth.json`, the virtual cell's record
-    of the part: true wire, the FMU's final angles and centerline radii, the world's scan
-    error, which the scan shows); no pose (no centerline RMS)."""
-    from plant_fmu.cell import bent_elements, scanned_elements
+    """The same for loop scans kept with their records (`<name>.design.json`, the design file,
+    and `<name>.truth.json`, the virtual cell's record of the part: true wire, the FMU's final
+    angles and centerline radii, the world's scan error, the scan's seed and profile); the scan
+    is `<name>.stl` beside them, or rebuilt from the record bit for bit (the virtual cell's
+    scanner, its seed); no pose (no centerline RMS)."""
+    from plant_fmu.cell import bent_elements, scan_bytes, scanned_elements
 
-    for path in sorted(folder.glob("*.stl")):
-        design_file, truth_file = (path.with_suffix(f".{k}.json") for k in ("design", "truth"))
-        if not (design_file.exists() and truth_file.exists()):
+    for design_file in sorted(folder.glob("*.design.json")):
+        name = design_file.name[: -len(".design.json")]
+        path, truth_file = folder / f"{name}.stl", folder / f"{name}.truth.json"
+        if not truth_file.exists():
             continue
         design = json.loads(design_file.read_text())
         record = json.loads(truth_file.read_text())[0]
@@ -138,7 +140,17 @@ def reject_scans(folder: Path):
         ]
         part = bent_elements(design["elements"], results, record["wire"])
         part = scanned_elements(part, record.get("scan_error_deg", ()))
-        yield f"loop:{path.stem}", 0, part, design["wire"], lambda tmp, p=path: (p, None)
+
+        def scan(tmp: Path, path=path, part=part, record=record) -> tuple[Path, None]:
+            if path.exists():
+                return path, None
+            out = tmp / path.name
+            profile = record.get("scanner_profile", "realistic")
+            seed = int(record["scan_seed"])
+            out.write_bytes(scan_bytes(part, record["wire"], seed=seed, profile=profile))
+            return out, None
+
+        yield f"loop:{name}", 0, part, design["wire"], scan
 
 
 def summarize(rows: list[dict[str, Any]]) -> None:
