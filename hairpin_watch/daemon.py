@@ -93,6 +93,7 @@ class Daemon:
         metamodel: Any = None,
         measure: Callable[[Path], Measurement] = measure_file,
         today: Callable[[], date] = date.today,
+        stop: threading.Event | None = None,
     ):
         self.cell_dir = Path(cell_dir)
         self.config: CellConfig = load_config(self.cell_dir)
@@ -112,7 +113,7 @@ class Daemon:
             self.effects.on_written = self.outlet.offer
         self._config_stamp = config_stamp(self.cell_dir)
         self.lock = CellLock(self.cell_dir)
-        self._stop = threading.Event()
+        self._stop = stop if stop is not None else threading.Event()  # set: stop at the next scan
         self.started = False
 
     def event(

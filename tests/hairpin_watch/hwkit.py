@@ -134,6 +134,14 @@ def start_daemon(cell: Path, log: Path, *, day: date | None = None) -> subproces
         )
 
 
+def catches(pid: int, signum: int) -> bool:
+    """Whether process ``pid`` has a handler for ``signum`` now (its SigCgt mask in /proc)."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("SigCgt:"):
+            return bool(int(line.split()[1], 16) >> (signum - 1) & 1)
+    return False
+
+
 @contextmanager
 def logged(cell: Path) -> Iterator[None]:
     """The cell's log file (<cell>/hairpin-watch.log) written as a daemon process writes it."""

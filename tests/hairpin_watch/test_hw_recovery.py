@@ -20,6 +20,7 @@ from hwkit import (
     PY,
     REPO,
     assert_same_as_uninterrupted,
+    catches,
     comparable,
     journal_rows,
     log_lines,
@@ -153,16 +154,12 @@ def test_ten_kills_at_random_moments_leave_every_segment_verified(tmp_path):
             os.link(staging / name, cell / "inbox" / name)
         wait_for(lambda: len(journal_rows(cell)) == len(names), timeout_s=120)
         wait_for(lambda: not any((cell / "inbox").iterdir()), timeout_s=30)
+        # the last start may find nothing left to do: its SIGTERM can come while it starts
+        wait_for(lambda: catches(proc.pid, signal.SIGTERM), timeout_s=30, step_s=0.005)
         proc.send_signal(signal.SIGTERM)
         code = proc.wait(60)
     finally:
         proc.kill()
-    if code == -signal.SIGTERM:  # a known defect, kept visible as an xfail, not hidden
-        pytest.xfail(
-            "known defect: a SIGTERM just after a run closes sometimes ends the daemon "
-            "unhandled (exit -15, no 'stopped' in its log): 10 of 23 runs on the machine "
-            "of 2026-12-24, with that day's code and the code of 2026-12-15 alike"
-        )
     assert code == 0
     assert_same_as_uninterrupted(cell, ref, names)
     assert sorted(p.name for p in (cell / "archive").iterdir()) == names
@@ -172,6 +169,38 @@ def test_ten_kills_at_random_moments_leave_every_segment_verified(tmp_path):
     assert {p.name: rerun_verify(p) for p in rrds} == {p.name: None for p in rrds}
     assert segments.open_segments(cell / "recordings") == []
     assert not (cell / "recordings" / "damaged").exists()
+
+
+def _sigterm_at_first_catch(cell: Path, out: Path) -> tuple[int, bool]:
+    """Start ``watch CELL``, send SIGTERM the moment the process catches it; return the exit
+    status and whether that was before the daemon's modules were loaded (no _sqlite3 yet)."""
+    proc = start_daemon(cell, out)
+    try:
+        wait_for(lambda: catches(proc.pid, signal.SIGTERM), timeout_s=30, step_s=0.001)
+        early = "_sqlite3" not in Path(f"/proc/{proc.pid}/maps").read_text()
+        proc.send_signal(signal.SIGTERM)
+        return proc.wait(120), early
+    finally:
+        proc.kill()
+
+
+def test_a_sigterm_while_the_daemon_starts_is_a_clean_stop(tmp_path):
+    """systemd may stop a service it has just started: a SIGTERM while the daemon imports and
+    starts is the documented stop (exit 0, nothing lost), not death by the signal (exit -15,
+    which a SIGTERM in the first 0.14 s had been: the handler came with Daemon.run)."""
+    stage_parts(tmp_path / "s", ["t-0.stl"], seed=15)
+    for attempt in range(5):  # the poll may miss the import window on a loaded machine
+        cell = make_cell(tmp_path, name=f"quick-{attempt}", parts_per_run=2)
+        os.link(tmp_path / "s" / "t-0.stl", cell / "inbox" / "t-0.stl")
+        code, early = _sigterm_at_first_catch(cell, tmp_path / f"out-{attempt}.txt")
+        assert code == 0, (tmp_path / f"out-{attempt}.txt").read_text()
+        if early:
+            break
+    assert early, "SIGTERM is caught only once the daemon's modules are loaded"
+    assert log_lines(cell, "stopped: journal and recording flushed")
+    rows, left = journal_rows(cell), sorted(p.name for p in (cell / "inbox").iterdir())
+    archived = sorted(p.name for p in (cell / "archive").iterdir())
+    assert (len(rows), archived, left) in ((0, [], ["t-0.stl"]), (1, ["t-0.stl"], []))
 
 
 def _hw(*args, cell: Path) -> subprocess.CompletedProcess[str]:
