@@ -177,7 +177,9 @@ def test_three_designs_interleaved_keep_three_correct_program_series(tmp_path):
     daemon = start_daemon(cell, tmp_path / "watch.log")
     try:
         made = subprocess.run(
-            [PY, "-m", "hairpin_watch", "cell", str(cell), "--runs", str(RUNS), "--timeout", "90"],
+            # --linger: a good scan the geometry model rejected is replaced, as a cell would
+            [PY, "-m", "hairpin_watch", "cell", str(cell), "--runs", str(RUNS), "--timeout", "90"]
+            + ["--linger", "120"],
             capture_output=True,
             text=True,
             cwd=REPO,
@@ -195,12 +197,13 @@ def test_three_designs_interleaved_keep_three_correct_program_series(tmp_path):
     rows = db.execute("SELECT name, design, status FROM scans ORDER BY id").fetchall()
     db.close()
     assert [r[1] for r in rows[:3]] == names  # interleaved: one part of each in turn
-    assert len(rows) == len(names) * RUNS * PARTS
+    accepted = [r for r in rows if r[2] == "accepted"]
+    assert len(accepted) == len(names) * RUNS * PARTS
     series = {n: _series(cell / "params" / n) for n in names}
     for design, name in zip(THREE, names):
         assert [doc["run"] for doc in series[name]] == list(range(RUNS + 1))
         assert all(doc["part"] == name for doc in series[name])
-        mine = [cell / "archive" / r[0] for r in rows if r[1] == name]
+        mine = [cell / "archive" / r[0] for r in accepted if r[1] == name]
         alone = _one_design_series(tmp_path, design, mine)
         assert [_without_batch(d) for d in series[name]] == [_without_batch(d) for d in alone]
     # the batch estimate is the cell's, shared: made once from the first run closed, the same in
