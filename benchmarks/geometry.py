@@ -337,6 +337,9 @@ def main() -> None:
     if args.child:
         child(args.child, args.repeat, args.wire)
         return
+    from stamp import environment  # benchmarks/ is on sys.path as the script's folder
+
+    print(environment(ROOT), flush=True)
     parts = args.only.split(",")
     if "speed" in parts:
         speed(args.repeat)

@@ -188,6 +188,9 @@ def main() -> None:
     ap.add_argument("--rejects", type=Path)
     ap.add_argument("--jsonl", type=Path)
     args = ap.parse_args()
+    from stamp import environment  # benchmarks/ is on sys.path as the script's folder
+
+    print(environment(ROOT), flush=True)
     scans: list = []
     if args.cases:
         seeds = range(args.first, args.first + args.seeds)

@@ -437,6 +437,9 @@ def main() -> int:
         help="numeric [control] settings beside the defaults, e.g. level_gain=0.3,drift_gain=0.05",
     )
     args = parser.parse_args()
+    from stamp import environment  # benchmarks/ is on sys.path as the script's folder
+
+    print(environment(REPO), flush=True)
     args.control = {
         key: float(value)
         for key, value in (item.split("=", 1) for item in args.control.split(",") if item)
