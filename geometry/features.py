@@ -235,16 +235,20 @@ def _bend(
     if len(sel) < 4:
         sel = np.arange(r.i0, r.i1 + 1)
     bp = pts[sel]
-    # the bend plane: spanned by the two legs, or (legs nearly parallel: a U) by the arc
+    # the bend plane: spanned by the two legs, which turn toward +ey (so an angle below 180
+    # deg, whatever the arc's points: a bend seen at 6 to 25 % of its section whose arc the
+    # spline bridged had them on the far side, and read 30 deg as 330), or (legs nearly
+    # parallel: a U) by the arc, which then says which way it turns
     b = np.cross(d1, d2)
-    if np.linalg.norm(b) < 0.1:
+    parallel = np.linalg.norm(b) < 0.1
+    if parallel:
         _, _, vt = np.linalg.svd(bp - bp.mean(axis=0), full_matrices=False)
         b = vt[2]
     b = b - np.dot(b, d1) * d1
     b /= np.linalg.norm(b)
     ey = np.cross(b, d1)
     origin = l1.center + np.dot(bp.mean(axis=0) - l1.center, d1) * d1
-    if np.dot(bp.mean(axis=0) - origin, ey) < 0:  # the bend turns toward +ey
+    if parallel and np.dot(bp.mean(axis=0) - origin, ey) < 0:  # the bend turns toward +ey
         b, ey = -b, -ey
     rel = bp - origin
     pts2 = np.stack([rel @ d1, rel @ ey], axis=1)
