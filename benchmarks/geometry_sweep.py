@@ -41,44 +41,67 @@ DEFAULT_CASES = ",".join(f"{p}:{w}" for p in PARTS for w in list(WIRES)[:3])
 
 def per_element_errors(measured: list[dict], truth: list[dict]) -> list[dict[str, float]]:
     """|measured - true| per element in the same order (kinds equal): bends' angle_deg and
-    radius_mm (and the measured radius_se_mm), straights' length_mm."""
+    radius_mm (and the measured radius_se_mm), straights' length_mm; nan for a quantity the
+    scan did not measure (None: the coverage contract)."""
+
+    def err(m: dict, t: dict, key: str) -> float:
+        return float("nan") if m.get(key) is None else abs(m[key] - t[key])
+
     out = []
     for m, t in zip(measured, truth):
         if t["kind"] == "B":
+            se = m.get("radius_se_mm")
             out.append(
                 {
-                    "angle_deg": abs(m["angle_deg"] - t["angle_deg"]),
-                    "radius_mm": abs(m["radius_mm"] - t["radius_mm"]),
+                    "angle_deg": err(m, t, "angle_deg"),
+                    "radius_mm": err(m, t, "radius_mm"),
                     # the fillet fit's own standard error: what the scan pins
-                    "radius_se_mm": float(m.get("radius_se_mm", float("nan"))),
+                    "radius_se_mm": float("nan") if se is None else float(se),
                 }
             )
         else:
-            out.append({"length_mm": abs(m["length_mm"] - t["length_mm"])})
+            out.append({"length_mm": err(m, t, "length_mm")})
     return out
+
+
+def _worst(values: list[float]) -> float:
+    """The largest of values, nan ones (not measured) aside; nan if none is measured."""
+    finite = [v for v in values if not np.isnan(v)]
+    return max(finite) if finite else float("nan")
+
+
+def pattern(els: list) -> list[str]:
+    """The element kinds with the bends' axes ("S", "Bh", "Bw", "T")."""
+    return [e["kind"] + e.get("axis", "") for e in els]
+
+
+def true_candidates(measured: list, elements: list[dict], wire: dict) -> tuple[list, list[list]]:
+    """The true elements of the part (elements as bent, wire the conductor) forward, and those
+    of the directions (forward, reverse) whose pattern the measured elements have."""
+    from geometry.elements import reverse_elements
+    from geometry.truth import true_features
+    from geometry.wire import scanned_wire
+
+    wire_mm = scanned_wire(wire)
+    fwd = true_features(elements, wire_mm)["elements"]
+    rev = true_features(reverse_elements(elements), wire_mm)["elements"]
+    return fwd, [t for t in (fwd, rev) if pattern(t) == pattern(measured)]
 
 
 def analyze_scan(path: Path, elements: list[dict], wire: dict, pose: np.ndarray | None) -> dict:
     """One scan file analyzed with the nominal wire and scored against its bent elements ->
     {"rejected": reason or None, "misread": what or None, "per_element": [...], "rms": mm}."""
     from geometry.analyze import analyze_file
-    from geometry.elements import reverse_elements
     from geometry.errors import ScanError
-    from geometry.truth import centerline_rms_mm, true_features
+    from geometry.truth import centerline_rms_mm
     from geometry.wire import scanned_wire
 
     try:
         a = analyze_file(path, wire=wire)
     except ScanError as exc:
         return {"rejected": str(exc), "misread": None, "per_element": [], "rms": float("nan")}
-
-    def pattern(els: list) -> list[str]:
-        return [e["kind"] + e.get("axis", "") for e in els]
-
-    wire_mm = scanned_wire(wire)
-    fwd = true_features(elements, wire_mm)["elements"]
-    rev = true_features(reverse_elements(elements), wire_mm)["elements"]
-    candidates = [t for t in (fwd, rev) if pattern(t) == pattern(a.elements)]
+    gaps = {u["reason"] for e in a.elements for u in e.get("unmeasured", ())}
+    fwd, candidates = true_candidates(a.elements, elements, wire)
     if not candidates:
         return {
             "rejected": None,
@@ -94,9 +117,15 @@ def analyze_scan(path: Path, elements: list[dict], wire: dict, pose: np.ndarray 
     rms = (
         float("nan")
         if pose is None
-        else centerline_rms_mm(a.centerline_mm, elements, wire_mm, pose)
+        else centerline_rms_mm(a.centerline_mm, elements, scanned_wire(wire), pose)
     )
-    return {"rejected": None, "misread": None, "per_element": errs, "rms": rms}
+    return {
+        "rejected": None,
+        "misread": None,
+        "per_element": errs,
+        "rms": rms,
+        "unmeasured": sorted(gaps),
+    }
 
 
 def synthetic_scans(cases: list[str], seeds: range, cloud: bool):
@@ -163,16 +192,25 @@ def summarize(rows: list[dict[str, Any]]) -> None:
         rej = [r for r in rs if r["rejected"]]
         mis = [r for r in rs if r["misread"]]
         read = [r for r in rs if r["per_element"]]
-        print(f"  {case}: {len(rs)} scans, {len(rej)} rejected, {len(mis)} misread")
+        gaps = [r for r in rs if r.get("unmeasured")]
+        print(
+            f"  {case}: {len(rs)} scans, {len(rej)} rejected, {len(mis)} misread, "
+            f"{len(gaps)} read with quantities not measured"
+        )
         for r in rej + mis:
             print(f"    {r['case']} seed {r['seed']}: {r['rejected'] or r['misread']}")
+        for r in gaps:
+            print(f"    {r['case']} seed {r['seed']}: not measured: {'; '.join(r['unmeasured'])}")
         if not read:
             continue
         n = len(read[0]["per_element"])
         for k in range(n):
             keys = read[0]["per_element"][k].keys()
-            worst = {q: max(r["per_element"][k][q] for r in read) for q in keys}
-            seed_at = {q: max(read, key=lambda r: r["per_element"][k][q])["seed"] for q in keys}
+            worst = {q: _worst([r["per_element"][k][q] for r in read]) for q in keys}
+            seed_at = {
+                q: next((r["seed"] for r in read if r["per_element"][k][q] == worst[q]), "-")
+                for q in keys
+            }
             text = ", ".join(f"{q} {v:.4f} (seed {seed_at[q]})" for q, v in worst.items())
             print(f"    element {k + 1}: {text}")
         rms = [r["rms"] for r in read]
@@ -203,10 +241,12 @@ def main() -> None:
                 r = {"case": case, "seed": seed, **analyze_scan(path, els, wire, pose)}
             rows.append(r)
             worst = {
-                q: max((e.get(q, 0.0) for e in r["per_element"]), default=float("nan"))
+                q: _worst([e[q] for e in r["per_element"] if q in e])
                 for q in ("angle_deg", "radius_mm", "length_mm")
             }
             status = r["rejected"] or r["misread"] or "ok"
+            if r.get("unmeasured"):
+                status += " (not measured: " + "; ".join(r["unmeasured"]) + ")"
             print(
                 f"{case} seed {seed}: angle {worst['angle_deg']:.4f} radius "
                 f"{worst['radius_mm']:.4f} length {worst['length_mm']:.4f} rms {r['rms']:.4f}: "

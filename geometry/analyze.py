@@ -14,11 +14,18 @@ fillet fit: a shallow bend's radius is poorly determined by any scan) and the se
 contour seen) and ``wire_from_nominal`` (the dimensions of the wire the scan never showed whole,
 taken from the nominal wire given as ``wire=``).
 
-Coverage contract: a cut is a section when at least MIN_SECTION_COVERAGE (30 %) of its contour
-is seen and, across each of its axes, a face or a face along it with both its edge arcs; a bend
-whose stations saw less is rejected with the figure ("bend 2: 24 % of its section seen, 30 %
-needed"). A scan from one side (the face on the table never seen) needs the nominal wire for the
-dimension it never shows whole.
+Coverage contract, per measured quantity: a cut is a section when at least MIN_SECTION_COVERAGE
+(30 %) of its contour is seen and, across each of its axes, a face or a face along it with both
+its edge arcs. A bend's angle needs its straights: each straight's line fitted on
+MIN_LINE_SECTIONS (3) measured sections, else the scan is rejected with the figure ("straight 3:
+2 of its sections measured, 3 needed for the angles of its bends"); of its own arc it needs
+nothing (measured: benchmarks/coverage_contract.py). Its radius and section need
+MIN_RADIUS_COVERAGE (30 %) of its section seen (the median over its arc's stations): below it
+they are None, and so are the lengths of its two straights (they end at its tangent points),
+each named in the element's ``unmeasured`` list
+(``{"quantity": key, "reason": "bend 2: 28 % of its section seen, 30 % needed for its radius,
+its section and the lengths of its straights"}``). A scan from one side (the face on the table
+never seen) needs the nominal wire for the dimension it never shows whole.
 
 Direction: a scan does not say which end is first. The traversal starts at the end of the
 longer end leg (ties within 0.5 mm: at the end point with the smaller x, then y, then z);
@@ -35,11 +42,12 @@ import math
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
 from geometry import io, readers
+from geometry.bent_section import WIDTH_KEYS
 from geometry.centerline import WireCenterline, centerline_from_points
 from geometry.elements import Bend, Element, bends
 from geometry.errors import ScanError
@@ -121,8 +129,9 @@ def _clean(e: Element) -> dict[str, Any]:
 
 
 def _length_mm(e: Element) -> float:
-    """A straight's or a torsion's length, mm; 0 for a bend."""
-    return 0.0 if e["kind"] == "B" else e["length_mm"]
+    """A straight's or a torsion's length, mm; 0 for a bend (and for a length the coverage
+    contract left unmeasured, which comes after every use of this)."""
+    return 0.0 if e["kind"] == "B" else (e["length_mm"] or 0.0)
 
 
 def _orient(cl: WireCenterline, elems_fwd: list[Element]) -> bool:
@@ -134,18 +143,19 @@ def _orient(cl: WireCenterline, elems_fwd: list[Element]) -> bool:
     return tuple(b) < tuple(a)
 
 
-def _elements_of(cl: WireCenterline) -> list[Element]:
+def _elements_of(cl: WireCenterline) -> tuple[list[Element], list[int]]:
     """The design elements along the centerline's direction, the curvature's segmentation
-    corrected by what the elements show (:func:`_merged`, up to MERGE_ROUNDS times)."""
+    corrected by what the elements show (:func:`_merged`, up to MERGE_ROUNDS times), and per
+    straight (its line, in order) the measured sections its line was fitted on."""
     regs = regions(cl)
-    elems = extract_elements(cl, regs)[0]
+    elems, extras = extract_elements(cl, regs)
     for _ in range(MERGE_ROUNDS):
         merged = _merged(regs, elems)
         if merged is None:
             break
         regs = merged
-        elems = extract_elements(cl, regs)[0]
-    return elems
+        elems, extras = extract_elements(cl, regs)
+    return elems, [int(np.sum(cl.valid[ln.i0 : ln.i1 + 1])) for ln in extras["lines"]]
 
 
 #: how often the segmentation is corrected by the elements it gave
@@ -175,7 +185,7 @@ def _merged(regs: list[Region], elems: list[Element]) -> list[Region] | None:
         k
         for k, b in enumerate(turns)
         if (a := min(b["angle_deg"] % 360.0, -b["angle_deg"] % 360.0)) < MIN_BEND_DEG
-        or (a < KINK_DEG and b["radius_mm"] <= 0.0)
+        or (a < KINK_DEG and (b["radius_mm"] or 0.0) <= 0.0)
     ]
     out = list(regs)
     for k in reversed(flat):
@@ -201,6 +211,7 @@ def analyze_points(
     name: str = "points",
     reverse: bool = False,
     wire: Mapping[str, Any] | None = None,
+    contract: bool = True,
 ) -> Analysis:
     """Analyze surface samples (m, 3) mm of one hairpin (a mesh's samples or a point cloud).
 
@@ -209,6 +220,8 @@ def analyze_points(
     scan never shows whole (one side of the part never seen) is taken from it; without it such
     a scan is rejected. Raises ScanError (one line) for anything that is no hairpin, from the
     check that finds it. Any other exception is a defect of the analysis and propagates.
+    contract: False reads every bend's figures whatever its coverage (:func:`_covered` skipped:
+    for the benchmark that measures the contract).
     """
     t0 = time.perf_counter()
     stages: dict[str, float] = {}
@@ -224,12 +237,14 @@ def analyze_points(
     with timed(stages, "checks"):
         _plausible(cl, name, pts)
     with timed(stages, "elements"):
-        elems = _elements_of(cl)
+        elems, line_sections = _elements_of(cl)
         if _orient(cl, elems) != reverse:
             cl = cl.reversed()
-            elems = _elements_of(cl)
+            elems, line_sections = _elements_of(cl)
         _mirror_free(cl, elems)
-        _covered(elems, name)
+        if contract:
+            _lines_measured(line_sections, name)
+            elems = _covered(elems)
     wire = {"width_mm": cl.width_mm, "height_mm": cl.height_mm, "edge_radius_mm": cl.edge_radius_mm}
     return Analysis(
         file=name,
@@ -253,17 +268,69 @@ def _nominal(wire: Mapping[str, Any] | None) -> tuple[float, float, float] | Non
     return (0.5 * max(w, h), 0.5 * min(w, h), r)
 
 
-def _covered(elems: list[Element], name: str) -> None:
-    """The coverage contract: a bend whose section was seen less than MIN_SECTION_COVERAGE
-    cannot be measured (its radius and section are the spline's, not the scan's): ScanError
-    with the figure."""
-    for k, b in enumerate(bends(elems), start=1):
-        seen = b.get("section_coverage", float("nan"))
-        if seen < MIN_SECTION_COVERAGE:  # (nan: no station in its arc, nothing to judge)
-            raise ScanError(  # the figure rounded down: 29.7 % is not "30 % seen, 30 % needed"
-                f"{name}: bend {k}: {math.floor(100 * seen)} % of its section seen, "
-                f"{100 * MIN_SECTION_COVERAGE:.0f} % needed"
+#: the share of a bend's section contour (the median over its arc's stations) its radius and
+#: section need: below it the stations are the spline's, not the scan's
+MIN_RADIUS_COVERAGE = MIN_SECTION_COVERAGE
+# (its angle needs none of its arc: its straights give it; on the independent scan generators
+# every angle held 0.05 deg, within 0.028 deg, at any share seen down to 0 %: 785 bends, their
+# arcs thinned, 313 of them seen less than 30 %; benchmarks/coverage_contract.py)
+
+#: a bend's figures its arc's sections give: the fillet's, then the section as bent
+RADIUS_KEYS = ("radius_mm", "centerline_radius_mm", "radius_se_mm", "arc_length_mm")
+
+
+#: the measured sections a straight's line needs for the angles of its bends: with fewer it is
+#: fitted on the spline's samples between them (a straight seen over one flat but for 2 stations
+#: read its bends 0.04 and 0.22 deg off, with 3 to 17 within 0.03 deg; geometry.sweep's mesh)
+MIN_LINE_SECTIONS = 3
+
+
+def _lines_measured(line_sections: list[int], name: str) -> None:
+    """The angle's other half of the coverage contract: every straight's line (1-based along
+    the part) fitted on MIN_LINE_SECTIONS measured sections or more, else ScanError."""
+    for j, n in enumerate(line_sections, start=1):
+        if n < MIN_LINE_SECTIONS:
+            raise ScanError(
+                f"{name}: straight {j}: {n} of its sections measured, {MIN_LINE_SECTIONS} "
+                "needed for the angles of its bends"
             )
+
+
+def _covered(elems: list[Element]) -> list[Element]:
+    """The coverage contract of a bend's arc: a bend whose section was seen less than
+    MIN_RADIUS_COVERAGE keeps its angle (its straights give it) and its radius and section
+    (RADIUS_KEYS, WIDTH_KEYS) are None, and so are the lengths of the elements beside it (they
+    end at its fillet's tangent points): each named in its element's ``unmeasured`` list with
+    the reason and figure. A copy."""
+    out = [cast(dict[str, Any], dict(e)) for e in elems]
+    k = 0
+    for i, e in enumerate(out):
+        if e["kind"] != "B":
+            continue
+        k += 1
+        seen = e.get("section_coverage", float("nan"))
+        # the figure rounded down: 29.7 % is not "30 % seen, 30 % needed"
+        figure = f"bend {k}: {math.floor(100 * seen)} % of its section seen"
+        if not seen < MIN_RADIUS_COVERAGE:  # (nan: no station in its arc, nothing to judge)
+            continue
+        needed = f"{100 * MIN_RADIUS_COVERAGE:.0f} % needed"
+        reason = f"{figure}, {needed} for its radius, its section and the lengths of its straights"
+        _unmeasured(e, RADIUS_KEYS + WIDTH_KEYS, reason)
+        for j in (i - 1, i + 1):
+            if 0 <= j < len(out) and out[j]["kind"] != "B":
+                _unmeasured(out[j], ("length_mm",), reason)  # it ends at the tangent point
+    return cast(list[Element], out)
+
+
+def _unmeasured(e: dict[str, Any], keys: tuple[str, ...], reason: str) -> None:
+    """Set keys of element e to None, each named with the reason in its ``unmeasured`` list
+    (once). In place."""
+    e["unmeasured"] = list(e.get("unmeasured", ()))  # (a copy: the input's list stays)
+    named = {u["quantity"] for u in e["unmeasured"]}
+    for q in keys:
+        e[q] = None
+        if q not in named:
+            e["unmeasured"].append({"quantity": q, "reason": reason})
 
 
 def _mirror_free(cl: WireCenterline, elems: list[Element]) -> None:

@@ -28,6 +28,16 @@ import numpy as np
 from geometry.centerline import WireCenterline
 from geometry.mid_plane import mid_plane
 
+#: the figures of a bend's section as bent (all but ``section_coverage``)
+WIDTH_KEYS = (
+    "inner_width_mm",
+    "outer_width_mm",
+    "section_height_mm",
+    "keystone_ratio",
+    "inner_width_ratio",
+    "outer_width_ratio",
+    "section_height_ratio",
+)
 #: the middle share of a bend's arc whose stations measure its section
 CORE_SHARE = 0.6
 #: the flat (mm) the faces in the bending plane need for the mirror of their edge arcs: the

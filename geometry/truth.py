@@ -39,7 +39,7 @@ def true_features(
     d_end = None
     for i, e in enumerate(elements):
         if e["kind"] == "S":
-            out.append({"kind": "S", "length_mm": float(e["length_mm"])})
+            out.append({"kind": "S", "length_mm": float(cast(float, e["length_mm"]))})
         elif e["kind"] == "T":
             out.append(
                 {
@@ -64,7 +64,7 @@ def true_features(
                 {
                     "kind": "B",
                     "angle_deg": float(e["angle_deg"]),
-                    "radius_mm": float(e["radius_mm"]),
+                    "radius_mm": float(cast(float, e["radius_mm"])),
                     "centerline_radius_mm": b["rho_mm"],
                     "axis": e.get("axis", "h"),
                     "rotation_deg": rot,
@@ -143,17 +143,24 @@ def element_errors(measured: Sequence[Element], truth: Sequence[Element]) -> dic
                 mb = cast(Bend, m)
                 errs["angle_deg"].append(abs(mb["angle_deg"] - t["angle_deg"]))
                 if t["angle_deg"] >= RADIUS_MIN_ANGLE_DEG:
-                    errs["radius_mm"].append(abs(mb["radius_mm"] - t["radius_mm"]))
+                    errs["radius_mm"].append(_abs_error(mb["radius_mm"], t["radius_mm"]))
                 errs["rotation_deg"].append(abs(wrap_deg(mb["rotation_deg"] - t["rotation_deg"])))
                 axes_ok &= mb["axis"] == t["axis"]
             else:
-                errs["length_mm"].append(abs(cast(Straight, m)["length_mm"] - t["length_mm"]))
+                errs["length_mm"].append(_abs_error(cast(Straight, m)["length_mm"], t["length_mm"]))
                 if t["kind"] == "T":
                     errs["twist_deg"].append(abs(cast(Torsion, m)["twist_deg"] - t["twist_deg"]))
     out["axes_ok"] = bool(axes_ok)
     for k, v in errs.items():
-        out[k] = max(v) if v else float("nan")
+        out[k] = float(np.nanmax(v)) if np.isfinite(v).any() else float("nan")
     return out
+
+
+def _abs_error(measured: float | None, true: float | None) -> float:
+    """|measured - true|; nan for a quantity the scan did not measure (None: not scored)."""
+    if measured is None or true is None:
+        return float("nan")
+    return abs(measured - true)
 
 
 def width_errors(
@@ -164,7 +171,7 @@ def width_errors(
     and outer width), "keystone_err" (ratio); nan where no bend reports them."""
     widths, keystones = [], []
     for m, t in zip(measured, truth):
-        if "inner_width_mm" in m:
+        if m.get("inner_width_mm") is not None:
             widths += [abs(m["inner_width_mm"] - t["inner_width_mm"])]
             widths += [abs(m["outer_width_mm"] - t["outer_width_mm"])]
             keystones.append(abs(m["keystone_ratio"] - t["keystone_ratio"]))

@@ -226,7 +226,7 @@ def bends_of(elements: list[Element]) -> list[Bend]:
                     index=len(bends),
                     element_index=i,
                     angle_deg=e["angle_deg"],
-                    radius_mm=e["radius_mm"],
+                    radius_mm=cast(float, e["radius_mm"]),  # a number: checked above
                     axis=e["axis"],
                     rotation_deg=e.get("rotation_deg", 0.0) if bends else 0.0,
                     feed_mm=feed_mm,

@@ -137,13 +137,35 @@ def test_straight_wire_is_one_straight(tmp_path):
     assert a.elements[0]["length_mm"] == pytest.approx(80.0, abs=0.1)
 
 
-def test_a_bend_just_short_of_the_coverage_contract_says_so_in_its_figure():
-    """29.7 % seen is rejected as "29 % of its section seen, 30 % needed", never "30 %"."""
-    from geometry.analyze import _covered
-    from geometry.errors import ScanError
+def test_a_bend_seen_too_little_for_its_radius_keeps_its_angle_and_says_why_the_rest_is_null():
+    """Below the radius' coverage a bend keeps its angle (its straights give it) and its radius,
+    section and the lengths of the straights that end at its tangent points are None, each named
+    with the figure rounded down (29.7 % is "29 % of its section seen", never "30 %"); at the line
+    everything is measured; the input is not changed."""
+    from geometry.analyze import MIN_RADIUS_COVERAGE, RADIUS_KEYS, WIDTH_KEYS, _covered
 
     bend = {"kind": "B", "angle_deg": 60.0, "radius_mm": 4.0, "axis": "h", "rotation_deg": 0.0}
-    elems = [{"kind": "S", "length_mm": 10.0}, {**bend, "section_coverage": 0.297}]
-    with pytest.raises(ScanError, match=r"^x\.stl: bend 1: 29 % of its section seen, 30 % needed$"):
-        _covered(elems, "x.stl")
-    _covered([{**bend, "section_coverage": 0.30}], "x.stl")  # at the line: measured
+    bend |= {"centerline_radius_mm": 5.2, "inner_width_mm": 4.6, "keystone_ratio": 1.02}
+    elems = [
+        {"kind": "S", "length_mm": 10.0},
+        {**bend, "section_coverage": MIN_RADIUS_COVERAGE - 0.003},
+        {"kind": "S", "length_mm": 20.0},
+        {**bend, "section_coverage": MIN_RADIUS_COVERAGE},
+        {"kind": "S", "length_mm": 30.0},
+    ]
+    before = [dict(e) for e in elems]
+    out = _covered(elems)
+    assert elems == before
+    seen = out[1]
+    reason = (
+        "bend 1: 29 % of its section seen, 30 % needed for its radius, its section and the "
+        "lengths of its straights"
+    )
+    assert seen["angle_deg"] == 60.0 and seen["axis"] == "h"
+    assert all(seen[q] is None for q in RADIUS_KEYS + WIDTH_KEYS)
+    assert seen["unmeasured"] == [
+        {"quantity": q, "reason": reason} for q in RADIUS_KEYS + WIDTH_KEYS
+    ]
+    assert out[0]["length_mm"] is None and out[2]["length_mm"] is None
+    assert out[2]["unmeasured"] == [{"quantity": "length_mm", "reason": reason}]
+    assert out[3:] == elems[3:]  # at the line: measured

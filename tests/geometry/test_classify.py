@@ -62,3 +62,27 @@ def test_element_table_has_a_row_per_element():
     assert "3 elements" in lines[0] and len(lines) == 2 + 3
     assert "B_h small R, acute" in lines[3] and "60.000" in lines[3] and "4.000" in lines[3]
     assert lines[4].split()[1] == "T" and "90.000" in lines[4]
+
+
+def test_element_table_marks_what_the_scan_did_not_measure_and_says_why_once():
+    reason = "bend 1: 28 % of its section seen, 30 % needed for its radius, ..."
+    gap = [{"quantity": "length_mm", "reason": reason}]
+    bend = _bend(60.0, None) | {
+        "inner_width_mm": None,
+        "unmeasured": [{"quantity": "radius_mm", "reason": reason}],
+    }
+    d = {
+        "file": "part.stl",
+        "seconds": 0.5,
+        "wire": WIRE_MM,
+        "elements": [
+            {"kind": "S", "length_mm": None, "unmeasured": gap},
+            bend,
+            {"kind": "S", "length_mm": None, "unmeasured": gap},
+        ],
+    }
+    lines = element_table(d).splitlines()
+    assert len(lines) == 2 + 3 + 1 and lines[-1] == f"not measured: {reason}"
+    assert lines[2].split() == ["0", "S", "-"]
+    assert "B_h R not measured, acute" in lines[3] and "60.000" in lines[3]
+    assert lines[3].split()[-4:] == ["60.000", "-", "0.00", "-"]  # angle, radius, rotation, inner

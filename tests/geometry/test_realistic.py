@@ -92,9 +92,11 @@ def test_one_sided_scan_needs_the_nominal_wire(tmp_path):
         _score(tmp_path, "paper_3x60", "one-sided", False, seed=7, nominal=False)
 
 
-def test_a_bend_seen_too_little_is_rejected_with_the_figure(tmp_path):
-    """Coverage contract: the second bend's faces all cut away but the top flat's -> 'bend 2:
-    N % of its section seen, 30 % needed'."""
+def test_a_bend_seen_too_little_for_its_radius_reads_its_angle_and_says_why_the_rest_is_null():
+    """Coverage contract: the second bend's faces all cut away but the bottom flat's, over its
+    arc and 6 mm around, is seen at 3 % of its section: its angle (its straights') within 0.05
+    deg, its radius, section and its straights' lengths None with the one reason and figure
+    (with the contract off they read 7.9 mm and 4.6 mm off)."""
     els, wire = accuracy.CASES["paper_3x60"]
     mesh = sweep.sweep_mesh(els, scanned_wire(wire), target_triangles=80_000)
     c = mesh.triangles_center
@@ -102,5 +104,46 @@ def test_a_bend_seen_too_little_is_rejected_with_the_figure(tmp_path):
     in_bend = np.linalg.norm(c[:, :2] - [77.6, 27.0], axis=1) < 6.0
     keep = ~in_bend | (mesh.face_normals @ np.array([0.0, 0.0, -1.0]) > 0.9)
     mesh.update_faces(keep)
-    with pytest.raises(ScanError, match=r"bend 2: \d+ % of its section seen, 30 % needed"):
-        analyze_mesh(mesh, wire=wire)
+    a = analyze_mesh(mesh, wire=wire)
+    assert [b["angle_deg"] for b in a.bends] == pytest.approx([60.0] * 3, abs=0.05)
+    assert [b["radius_mm"] is None for b in a.bends] == [False, True, False]
+    reason = (
+        "bend 2: 3 % of its section seen, 30 % needed for its radius, its section and the "
+        "lengths of its straights"
+    )
+    assert {u["reason"] for e in a.elements for u in e.get("unmeasured", ())} == {reason}
+    assert [e["length_mm"] is None for e in a.elements if e["kind"] == "S"] == [
+        False,
+        True,
+        True,
+        False,
+    ]
+
+
+def test_a_straight_seen_too_little_for_its_bends_angles_is_rejected_with_the_figure():
+    """Coverage contract, the angle's other half: the paper part's third straight cut down to
+    its bottom flat but for 2 mm in its middle has 2 measured sections for its line (fitted on
+    the spline's samples, its bends read 0.22 deg off) -> 'straight 3: 2 of its sections
+    measured, 3 needed for the angles of its bends'; with 6 mm left (17 sections) it reads."""
+    from scipy.spatial import cKDTree
+
+    els, wire = accuracy.CASES["paper_3x60"]
+    wire_mm = scanned_wire(wire)
+    line = sweep.centerline(els, wire_mm, 0.05)
+
+    def cut(seen_mm: float):
+        mesh = sweep.sweep_mesh(els, wire_mm, target_triangles=80_000)
+        _, near = cKDTree(line.points_mm).query(mesh.triangles_center)
+        arc = line.arc_mm[near]
+        mid = np.median(line.arc_mm[line.element_index == 4])
+        away = (line.element_index[near] == 4) & (np.abs(arc - mid) > seen_mm / 2)
+        mesh.update_faces(~away | (mesh.face_normals @ np.array([0.0, 0.0, -1.0]) > 0.9))
+        return mesh
+
+    with pytest.raises(ScanError) as err:
+        analyze_mesh(cut(2.0), wire=wire)
+    assert str(err.value) == (
+        "mesh: straight 3: 2 of its sections measured, 3 needed for the angles of its bends"
+    )
+    a = analyze_mesh(cut(6.0), wire=wire)
+    assert [b["angle_deg"] for b in a.bends] == pytest.approx([60.0] * 3, abs=0.05)

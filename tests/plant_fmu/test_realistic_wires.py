@@ -8,10 +8,14 @@ keystone section, ray-cast views, seams, spikes) swept the part from; never the 
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import pytest
 
 from geometry import accuracy, scanner
 from geometry.analyze import analyze_file
+from geometry.elements import reverse_elements
 from plant_fmu import cell, scanning
 
 #: the paper's second wire (demo: 3.20x2.80 r0.7), with its coating
@@ -244,3 +248,55 @@ def _reads_its_design(tmp_path, design, nominal, wire, angles, radii, seed) -> N
             assert abs(m["angle_deg"] - d["angle_deg"]) < 0.05, (m, d)
         else:
             assert abs(m["length_mm"] - d["length_mm"]) < 0.15, (m, d)
+
+
+#: good loop and demo scans the coverage contract rejected whole for one bend seen too little
+#: for its radius (benchmarks/data/loop_rejects: the design, the virtual cell's truth record and
+#: the daemon's reason): a 3-D part's bend 4 at 28 % twice, its bend 2 at 25 %, the demo's
+#: 5.00 x 2.00 paper part's bend 2 at 28 %
+REJECTS = Path(__file__).resolve().parents[2] / "benchmarks" / "data" / "loop_rejects"
+RADIUS_REJECTS = [
+    "ctl3-loop-seed0-dewma-identify-spatial-p_run-7_4",
+    "ctl3-loop-seed0-spatial-p_run-7_4",
+    "ctl3-loop-seed10-spatial-p_run-6_2",
+    "demo-5.00x2.00-paper-3x60_run-5_5",
+]
+
+
+@pytest.mark.parametrize("name", RADIUS_REJECTS)
+def test_a_loop_scan_once_rejected_for_a_bend_s_radius_reads_its_angles_and_nulls_its_radius(
+    tmp_path, name
+):
+    """The scan rebuilt bit for bit from its record, analyzed with the design's wire as the
+    daemon does: every angle within issue 9's 0.05 deg; the bend the contract once rejected it
+    for has its radius and section None, named with the reason it was rejected for ("bend 2:
+    28 % of its section seen, 30 % needed" + " for its radius, its section and the lengths of
+    its straights"), and so have the lengths of its two straights; every other bend's radius
+    and straight is a number."""
+    design = json.loads((REJECTS / f"{name}.design.json").read_text())
+    record = json.loads((REJECTS / f"{name}.truth.json").read_text())[0]
+    old = json.loads((REJECTS / f"{name}.error.json").read_text())["reason"].split(": ", 1)[1]
+    results = [
+        {"final_angle_deg": a, "final_radius_mm": r}
+        for a, r in zip(record["final_angle_deg"], record["final_radius_mm"])
+    ]
+    part = cell.bent_elements(design["elements"], results, record["wire"])
+    scan = cell.scan_bytes(part, record["wire"], seed=int(record["scan_seed"]), profile="realistic")
+    (tmp_path / "part.stl").write_bytes(scan)
+    a = analyze_file(tmp_path / "part.stl", wire=design["wire"])
+    forward = _pattern(a.elements) == _pattern(part)
+    got = a.elements if forward else reverse_elements(a.elements)
+    assert _pattern(got) == _pattern(part), _pattern(a.elements)
+    for m, d in zip(got, part):
+        if d["kind"] == "B":
+            assert abs(m["angle_deg"] - d["angle_deg"]) < 0.05, (m, d)
+    unmeasured = [b for b in a.bends if b["radius_mm"] is None]
+    assert len(unmeasured) == 1
+    (bend,) = unmeasured
+    reasons = {u["reason"] for u in bend["unmeasured"]}
+    assert reasons == {f"{old} for its radius, its section and the lengths of its straights"}
+    assert bend["inner_width_mm"] is None and bend["centerline_radius_mm"] is None
+    i = a.elements.index(bend)
+    assert a.elements[i - 1]["length_mm"] is None and a.elements[i + 1]["length_mm"] is None
+    others = [e for j, e in enumerate(a.elements) if abs(j - i) > 1]
+    assert all(e.get("radius_mm", e.get("length_mm")) is not None for e in others)
