@@ -372,10 +372,11 @@ class Daemon:
         _, stays = self.effects.file_away(path, key=sha, scan_id=scan_id)
         pending = stays if owed is None else str(owed)
         dev = ", ".join(f"{d:+.3f}" for d in decision.match.deviation_deg)
+        gaps = "".join(f"; not measured: {r}" for r in decision.measurement.unmeasured)
         self.event(
-            "INFO" if decision.verdict.ok else "WARN",
+            "INFO" if decision.verdict.ok and not gaps else "WARN",
             f"accepted {name} for {part} run {run} ({decision.match.direction}): deviation [{dev}] "
-            f"deg, {decision.verdict.text}{note}",
+            f"deg, {decision.verdict.text}{note}{gaps}",
             run=run,
             scan_id=scan_id,
             part=part,

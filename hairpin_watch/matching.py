@@ -25,6 +25,7 @@ from typing import Any, cast
 
 import numpy as np
 
+from geometry.bent_section import WIDTH_KEYS
 from geometry.elements import Element, bends, reverse_elements, wrap_deg
 
 
@@ -41,7 +42,7 @@ class Match:
     measured_deg: np.ndarray  # (n,) measured bend angles, deg
     reference_deg: np.ndarray  # (n,) design bend angles, deg
     deviation_deg: np.ndarray  # (n,) measured - reference, deg
-    radius_mm: np.ndarray  # (n,) measured inner bend radii, mm
+    radius_mm: np.ndarray  # (n,) measured inner bend radii, mm (nan: not measured)
     rotation_deg: np.ndarray  # (n,) measured bend plane rotations, deg
     as_scanned_deg: np.ndarray  # (n,) bend angles in the order the geometry model gave them
 
@@ -54,7 +55,8 @@ class Match:
             "measured_deg": self.measured_deg.tolist(),
             "reference_deg": self.reference_deg.tolist(),
             "deviation_deg": self.deviation_deg.tolist(),
-            "radius_mm": self.radius_mm.tolist(),
+            # a radius the scan did not measure: null (JSON has no NaN)
+            "radius_mm": [None if np.isnan(r) else r for r in self.radius_mm.tolist()],
             "rotation_deg": self.rotation_deg.tolist(),
             "as_scanned_deg": self.as_scanned_deg.tolist(),
             "elements": self.elements,
@@ -69,16 +71,7 @@ class Match:
 
 
 #: a bend's section as bent, as the geometry model reports it (geometry.bent_section)
-SECTION_KEYS = (
-    "inner_width_mm",
-    "outer_width_mm",
-    "section_height_mm",
-    "keystone_ratio",
-    "inner_width_ratio",
-    "outer_width_ratio",
-    "section_height_ratio",
-    "section_coverage",
-)
+SECTION_KEYS = (*WIDTH_KEYS, "section_coverage")
 
 
 def _pattern(elements: Sequence[Element]) -> str:
@@ -115,8 +108,8 @@ def _score(measured: Sequence[Element], design: Sequence[Element]) -> tuple[floa
             if m.get("axis", "h") != d.get("axis", "h"):
                 mismatches.append(f"BOP {nb + 1} axis {m.get('axis')} (design {d.get('axis')})")
             nb += 1
-        else:
-            score += 0.2 * abs(m.get("length_mm", 0.0) - d.get("length_mm", 0.0))
+        elif m.get("length_mm") is not None:  # (None: a length the scan did not measure)
+            score += 0.2 * abs(m["length_mm"] - d.get("length_mm", 0.0))
     return score + 1000.0 * len(mismatches), mismatches
 
 
@@ -165,7 +158,9 @@ def match_design(
         measured_deg=measured_deg,
         reference_deg=reference_deg,
         deviation_deg=measured_deg - reference_deg,
-        radius_mm=np.array([e.get("radius_mm", np.nan) for e in bends_m], dtype=float),
+        radius_mm=np.array(  # nan: not measured (None in the elements)
+            [np.nan if e.get("radius_mm") is None else e["radius_mm"] for e in bends_m], float
+        ),
         rotation_deg=np.array([e.get("rotation_deg", 0.0) for e in bends_m], dtype=float),
         as_scanned_deg=np.array([e["angle_deg"] for e in bends(measured)], dtype=float),
     )

@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -28,6 +28,15 @@ class Measurement:
     vertices_mm: np.ndarray | None  # (v, 3) mm, the scan mesh (or points) for the recording
     faces: np.ndarray | None  # (f, 3) int or None for a point cloud
     seconds: float
+
+    @property
+    def unmeasured(self) -> list[str]:
+        """Why quantities of the part are not measured (the geometry model's coverage contract:
+        a bend seen too little for its radius and section, its straights' lengths), each reason
+        once; empty when everything is."""
+        elements = cast(list[dict[str, Any]], self.elements)
+        gaps = (u["reason"] for e in elements for u in e.get("unmeasured", ()))
+        return list(dict.fromkeys(gaps))
 
 
 def _geometry_of(analysis_obj: Any) -> tuple[np.ndarray | None, np.ndarray | None]:

@@ -38,6 +38,8 @@ def design_dict_from_analysis(
         keys = DESIGN_KEYS.get(e.get("kind", ""))
         if keys is None:
             raise UserError(f"CAD model: unknown element kind {e.get('kind')!r}")
+        for gap in e.get("unmeasured", ()):  # a design needs every number
+            raise UserError(f"CAD model: {gap['quantity']} not measured: {gap['reason']}")
         elements.append({k: e[k] for k in keys if k in e})
     out = {
         "name": name,

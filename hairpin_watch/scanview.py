@@ -78,10 +78,10 @@ def element_spans(elements: Sequence[Mapping[str, Any]], n_points: int) -> np.nd
     lengths = []
     for e in elements:
         if e.get("kind") == "B":
-            r = e.get("centerline_radius_mm", e.get("radius_mm", 0.0))
-            lengths.append(float(r) * np.radians(float(e.get("angle_deg", 0.0))))
-        else:
-            lengths.append(float(e.get("length_mm", 0.0)))
+            r = e.get("centerline_radius_mm", e.get("radius_mm"))
+            lengths.append(float(r or 0.0) * np.radians(float(e.get("angle_deg", 0.0))))
+        else:  # (None: a length the scan did not measure, drawn as none)
+            lengths.append(float(e.get("length_mm") or 0.0))
     cum = np.concatenate([[0.0], np.cumsum(lengths)])
     if cum[-1] <= 0:
         return np.linspace(0, n_points - 1, len(elements) + 1).astype(int)

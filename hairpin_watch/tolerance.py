@@ -4,14 +4,16 @@ A design's bends carry a +- tolerance of their angle and its straights one of th
 (``tolerance_deg`` / ``tolerance_mm`` in the design file, else :data:`DEFAULT_ANGLE_TOL_DEG` and
 :data:`DEFAULT_LENGTH_TOL_MM`); cell.toml ``[tolerance]`` overrides them for every element. A part
 is in tolerance when every bend angle and every straight length is within its tolerance of the
-design. Bends are judged as measured, each physical bend on its own (not the mirror average a
-symmetric part's control uses), in the design's order the match found.
+design; a length the scan did not measure (None: the coverage contract) is not judged. Bends are
+judged as measured, each physical bend on its own (not the mirror average a symmetric part's
+control uses), in the design's order the match found.
 
 Pure functions: element lists in, a :class:`Verdict` out.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -49,7 +51,10 @@ class Verdict:
             "in_tolerance": self.ok,
             "failures": list(self.failures),
             "bend_error_deg": [round(v, 4) for v in self.bend_error_deg],
-            "length_error_mm": [round(v, 4) for v in self.length_error_mm],
+            # null: a length the scan did not measure (not judged)
+            "length_error_mm": [
+                None if math.isnan(v) else round(v, 4) for v in self.length_error_mm
+            ],
         }
 
     @property
@@ -85,10 +90,10 @@ def verdict(
         f"BOP {k + 1} {bend_err[k]:+.3f} deg (tolerance +-{tol.angle_deg[k]:g})"
         for k in np.flatnonzero(~(np.abs(bend_err) <= tol.angle_deg))
     ]
-    if length_err.size:
+    if length_err.size:  # (nan: a length the scan did not measure, not judged)
         failures += [
             f"straight {tol.straights[j]} {length_err[j]:+.3f} mm (tolerance +-{tol.length_mm[j]:g})"
-            for j in np.flatnonzero(~(np.abs(length_err) <= tol.length_mm))
+            for j in np.flatnonzero(np.abs(length_err) > tol.length_mm)
         ]
     return Verdict(not failures, failures, bend_err.tolist(), length_err.tolist())
 
@@ -99,8 +104,13 @@ def part_verdict(measured: Sequence[Mapping[str, Any]], design: Design, tol: Tol
     reference: Sequence[Mapping[str, Any]] = design.elements
     bends = [i for i, e in enumerate(reference) if e["kind"] == "B"]
     bend_err = [float(measured[i]["angle_deg"]) - float(reference[i]["angle_deg"]) for i in bends]
-    length_err = [
-        float(measured[i].get("length_mm", np.nan)) - float(reference[i]["length_mm"])
+    length_err = [  # a length the scan did not measure (None): nan, not judged
+        _number(measured[i].get("length_mm")) - float(reference[i]["length_mm"])
         for i in tol.straights
     ]
     return verdict(np.array(bend_err), np.array(length_err), tol)
+
+
+def _number(value: Any) -> float:
+    """A measured value as a float; nan for None (not measured) or absent."""
+    return float("nan") if value is None else float(value)
