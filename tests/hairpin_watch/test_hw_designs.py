@@ -209,3 +209,23 @@ def test_three_designs_interleaved_keep_three_correct_program_series(tmp_path):
     assert len(estimates) == 1 and series[names[0]][1]["batch"] is not None
     status = cell_status(cell)
     assert [(d["part"], d["latest_run"]) for d in status["designs"]] == [(n, RUNS) for n in names]
+
+
+def test_a_cad_model_with_a_quantity_not_measured_is_refused_with_its_reason():
+    """A design needs every number: an analysis whose bend's radius the scan did not measure
+    (None, named in its unmeasured list) is no design; the one-line error says which and why."""
+    from hairpin_watch.errors import UserError
+    from hairpin_watch.reference import design_dict_from_analysis
+
+    reason = "bend 1: 12 % of its section seen, 30 % needed for its radius, ..."
+    bend = {"kind": "B", "angle_deg": 60.0, "radius_mm": None, "axis": "h", "rotation_deg": 0.0}
+    analysis = {
+        "wire": {"width_mm": 4.7, "height_mm": 2.56, "edge_radius_mm": 0.8},
+        "elements": [
+            {"kind": "S", "length_mm": 60.0},
+            {**bend, "unmeasured": [{"quantity": "radius_mm", "reason": reason}]},
+            {"kind": "S", "length_mm": 60.0},
+        ],
+    }
+    with pytest.raises(UserError, match=rf"^CAD model: radius_mm not measured: {reason}$"):
+        design_dict_from_analysis(analysis, name="part")
