@@ -36,6 +36,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 KEYS = ("angle_deg", "radius_mm", "length_mm", "centerline_rms_mm", "width_mm", "wire_err_mm")
+#: how many inner and outer widths a scan did not measure (None: its side not seen), summed
+UNMEASURED = "widths_unmeasured"
 
 
 def _worst(rows: list[dict]) -> dict:
@@ -44,6 +46,7 @@ def _worst(rows: list[dict]) -> dict:
         vals = [r[k] for r in rows if not np.isnan(r[k])]
         out[k] = max(vals) if vals else float("nan")
     out["cpu_s"] = max(r["cpu_s"] for r in rows)
+    out[UNMEASURED] = sum(r[UNMEASURED] for r in rows)
     return out
 
 
@@ -87,6 +90,7 @@ def score_scan(result, deformation, els: list, wire: dict, cloud: bool) -> dict:
                 "ok": False,
                 "failed": [f"rejected: {exc}"],
                 "cpu_s": 0.0,
+                UNMEASURED: 0,
                 **dict.fromkeys(KEYS, float("nan")),
             }
         cpu = time.process_time() - t
@@ -97,11 +101,13 @@ def score_scan(result, deformation, els: list, wire: dict, cloud: bool) -> dict:
         "ok": not failed,
         "failed": failed,
         "cpu_s": cpu,
+        UNMEASURED: int(e.get(UNMEASURED, 0)),
         **{k: e.get(k, float("nan")) for k in KEYS},
     }
 
 
 HEAD = ("case", "artifact", "input", "angle", "radius", "length", "cl_rms", "width", "wire")
+HEAD += ("w unmeas",)
 
 
 def _row(case: str, label: str, cloud: bool, w: dict, worst: dict) -> None:
@@ -109,7 +115,7 @@ def _row(case: str, label: str, cloud: bool, w: dict, worst: dict) -> None:
         if not np.isnan(w[k]):
             worst[k] = max(worst.get(k, 0.0), w[k])
     vals = [case[:10], label, "cloud" if cloud else "mesh"]
-    vals += [f"{w[k]:.4f}" for k in KEYS] + [f"{w['cpu_s']:.2f}"]
+    vals += [f"{w[k]:.4f}" for k in KEYS] + [w[UNMEASURED], f"{w['cpu_s']:.2f}"]
     vals.append("yes" if w["ok"] else "; ".join(w["failed"])[:60])
     print("  " + " ".join(f"{v:>10}" for v in vals), flush=True)
 
@@ -119,9 +125,13 @@ def _table(title: str, rows) -> None:
     print(title)
     print("  " + " ".join(f"{h:>10}" for h in (*HEAD, "cpu s", "ok")))
     worst: dict[str, float] = {}
+    unmeasured = 0
     for case, label, cloud, scores in rows:
-        _row(case, label, cloud, _worst(scores()), worst)
+        w = _worst(scores())
+        _row(case, label, cloud, w, worst)
+        unmeasured += w[UNMEASURED]
     print("  worst: " + ", ".join(f"{k} {v:.4f}" for k, v in worst.items()))
+    print(f"  widths not measured (None, not scored; why: the bends' unmeasured): {unmeasured}")
 
 
 def realistic_table(seeds: int) -> None:

@@ -66,8 +66,9 @@ class Stations:
     position along it, valid (k,) bool, coverage (k,) the share of the contour seen, sides_seen
     (k, 2) int how many of the two flanks / flats were seen, half_sizes_mm (k, 2) (hw, hh),
     flank_sums (k, 2, 5) the regression sums of :class:`geometry.passes.SectionPass` (oriented
-    toward the curvature center, so they do not change when the centerline is reversed) and its
-    profile (j, 3): the points near their contours (station, x, y), mm."""
+    toward the curvature center, so they do not change when the centerline is reversed), its
+    profile (j, 3): the points near their contours (station, x, y), mm, the directions of those
+    x and y, profile_axes (k, 2, 3), and the stations' centers_mm (k, 3)."""
 
     arc_mm: np.ndarray
     valid: np.ndarray
@@ -76,6 +77,8 @@ class Stations:
     half_sizes_mm: np.ndarray
     flank_sums: np.ndarray
     profile: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    profile_axes: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 3)))
+    centers_mm: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
 
     def reversed(self, length_mm: float) -> Stations:
         """The same stations from the other end of a centerline length_mm long."""
@@ -89,6 +92,8 @@ class Stations:
             profile=np.column_stack(
                 [len(self.arc_mm) - 1 - self.profile[:, 0], self.profile[:, 1:]]
             ),
+            profile_axes=self.profile_axes[::-1].copy(),
+            centers_mm=self.centers_mm[::-1].copy(),
         )
 
 
@@ -300,6 +305,8 @@ def _stations(p: SectionPass, out_pts: np.ndarray, arc_u: np.ndarray) -> Station
         half_sizes_mm=p.fit.shape[:, :2].copy(),
         flank_sums=p.flank_sums,
         profile=p.profile,
+        profile_axes=p.profile_axes,
+        centers_mm=p.centers,
     )
 
 

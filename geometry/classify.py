@@ -45,7 +45,8 @@ def element_table(analysis: Mapping[str, Any]) -> str:
     """The text table of an analysis in its JSON shape (:meth:`geometry.analyze.Analysis.to_dict`):
     a header line (file, wire, element count, seconds), then one row per element with its class
     and its length, angle, radius, rotation and twist where it has them, and a bend's section
-    as bent (inner and outer width across its bending plane, keystone ratio)."""
+    as bent (inner and outer width across its bending plane, keystone ratio); "-" for a
+    quantity the scan did not measure, and below the rows each reason once."""
     w = analysis["wire"]
     lines = [
         f"{analysis['file']}: wire {w['width_mm']:.3f} x {w['height_mm']:.3f} mm, edge radius "
@@ -57,7 +58,10 @@ def element_table(analysis: Mapping[str, Any]) -> str:
     for i, e in enumerate(analysis["elements"]):
 
         def f(key: str, fmt: str = "10.3f", e: Mapping[str, Any] = e) -> str:
-            return format(e[key], fmt) if key in e else " " * int(fmt.split(".")[0])
+            width = int(fmt.split(".")[0])
+            if key in e and e[key] is None:  # not measured
+                return format("-", f">{width}")
+            return format(e[key], fmt) if key in e else " " * width
 
         lines.append(
             f"{i:>2}  {classify(cast(Element, e), w):<28} {f('length_mm')} {f('angle_deg')} "
@@ -65,4 +69,8 @@ def element_table(analysis: Mapping[str, Any]) -> str:
             f"{f('inner_width_mm', '9.3f')} {f('outer_width_mm', '9.3f')} "
             f"{f('keystone_ratio', '9.4f')}"
         )
+    reasons = dict.fromkeys(
+        u["reason"] for e in analysis["elements"] for u in e.get("unmeasured", ())
+    )
+    lines += [f"not measured: {r}" for r in reasons]
     return "\n".join(lines)

@@ -104,14 +104,26 @@ class Cuts:
         """Section angles theta (n,) rad -> width axes a_w (n, 3) unit."""
         return np.cos(theta)[:, None] * self.e1 + np.sin(theta)[:, None] * self.e2
 
-    def toward_center(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Per point of the cuts the signs (m,) that turn its x and y in its section's frame
-        (angle theta (n,) rad) toward the curvature center of its cut."""
+    def _toward(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Per section (angle theta (n,) rad) its a_w, a_h (n, 3) and the signs s_w, s_h (n,)
+        that turn them toward the curvature center of its cut."""
         a_w = self.width_axes(theta)
         a_h = np.cross(self.t, a_w)
         s_w = np.where(np.sum(self.curvature * a_w, 1) < 0, -1.0, 1.0)
         s_h = np.where(np.sum(self.curvature * a_h, 1) < 0, -1.0, 1.0)
+        return a_w, a_h, s_w, s_h
+
+    def toward_center(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per point of the cuts the signs (m,) that turn its x and y in its section's frame
+        (angle theta (n,) rad) toward the curvature center of its cut."""
+        _, _, s_w, s_h = self._toward(theta)
         return s_w[self.sec], s_h[self.sec]
+
+    def toward_axes(self, theta: np.ndarray) -> np.ndarray:
+        """Per section the directions (n, 2, 3) of its x and y as :meth:`toward_center` turns
+        them (a_w and a_h, each times its sign)."""
+        a_w, a_h, s_w, s_h = self._toward(theta)
+        return np.stack([s_w[:, None] * a_w, s_h[:, None] * a_h], axis=1)
 
     def angles_of(self, a_w: np.ndarray) -> np.ndarray:
         """Width axes a_w (n, 3) (projected into the planes) -> section angles theta (n,) rad."""

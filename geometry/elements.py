@@ -19,7 +19,9 @@ The geometry model adds measured extras to a bend (``centerline_radius_mm``, ``a
 ``outer_width_mm``, ``section_height_mm``, ``keystone_ratio``, ``inner_width_ratio``,
 ``outer_width_ratio``, ``section_height_ratio``, ``section_coverage``, see
 :mod:`geometry.bent_section`); they are optional (``NotRequired``), and a design file carries
-only the required keys (:data:`DESIGN_KEYS`).
+only the required keys (:data:`DESIGN_KEYS`). A measured quantity the scan does not measure is
+None, never a made-up number, and named in the element's ``unmeasured`` list with its reason
+(``{"quantity": key, "reason": ...}``): a bend's width whose side the scan does not show.
 
 Elements are plain dicts typed as :class:`typing.TypedDict`, so they are JSON as they stand: files
 and the CLI read and write them with :mod:`json` at the edges, everything in between passes these
@@ -34,6 +36,13 @@ from typing import Any, Literal, NotRequired, TypedDict, TypeVar, cast, overload
 import numpy as np
 
 Axis = Literal["h", "w"]
+
+
+class Unmeasured(TypedDict):
+    """A quantity of a measured element the scan does not measure (its key is None), and why."""
+
+    quantity: str
+    reason: str
 
 
 class Straight(TypedDict):
@@ -54,14 +63,16 @@ class Bend(TypedDict):
     bend_angle_integral_deg: NotRequired[float]
     # the section as bent (geometry.bent_section): across the bending plane at the inner and
     # outer end of the straight faces, in the plane, their ratios to the straights', seen share
-    inner_width_mm: NotRequired[float]
-    outer_width_mm: NotRequired[float]
-    section_height_mm: NotRequired[float]
-    keystone_ratio: NotRequired[float]
-    inner_width_ratio: NotRequired[float]
-    outer_width_ratio: NotRequired[float]
-    section_height_ratio: NotRequired[float]
+    inner_width_mm: NotRequired[float | None]
+    outer_width_mm: NotRequired[float | None]
+    section_height_mm: NotRequired[float | None]
+    keystone_ratio: NotRequired[float | None]
+    inner_width_ratio: NotRequired[float | None]
+    outer_width_ratio: NotRequired[float | None]
+    section_height_ratio: NotRequired[float | None]
     section_coverage: NotRequired[float]
+    # what the scan did not measure (those keys None), with the reason and figure
+    unmeasured: NotRequired[list[Unmeasured]]
 
 
 class Torsion(TypedDict):

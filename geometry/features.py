@@ -385,9 +385,8 @@ def elements(cl: WireCenterline, regs: list[Region]) -> tuple[list[Element], dic
         out.extend(_straight_elements(cl, start, end, arc0, w0, w1))
         if j < len(bend_info):
             bi = bend_info[j]
-            section = section_figures(
-                cl, _nearest_arc(cl, bi["t_in"]), _nearest_arc(cl, bi["t_out"]), bi["axis"]
-            )
+            arcs = (_nearest_arc(cl, bi["t_in"]), _nearest_arc(cl, bi["t_out"]))
+            section = section_figures(cl, *arcs, bi["axis"], name=f"bend {j + 1}")
             bend: Bend = {
                 "kind": "B",
                 "angle_deg": math.degrees(bi["theta"]),

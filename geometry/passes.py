@@ -99,7 +99,8 @@ class SectionPass:
     station the sums (1, y, y^2, |x|, |x| y) of the points on the flanks (row 0, y toward the
     curvature center in the height direction) and (1, x, x^2, |y|, |y| x) on the flats (row 1,
     x toward it in the width direction), mm; profile (k, 3): the last pass's points near their
-    contours (station, x, y toward the curvature center) mm, for :mod:`geometry.mid_plane`; the
+    contours (station, x, y toward the curvature center) mm, for :mod:`geometry.mid_plane`, and
+    profile_axes (n, 2, 3) the directions of its x and y per station (:meth:`Cuts.toward_axes`); the
     reference section and its rms (mm) and which
     dimensions came from the nominal; the leg ends (start, end) (3,) mm; the next polyline poly
     (k, 3) mm; dropped: rows of the cloud found off the wire's contour."""
@@ -113,6 +114,7 @@ class SectionPass:
     coverage: Coverage
     flank_sums: np.ndarray
     profile: np.ndarray
+    profile_axes: np.ndarray
     reference: Section
     section_rms_mm: float
     from_nominal: tuple[str, ...]
@@ -297,6 +299,7 @@ def section_pass(
         coverage=cov,
         flank_sums=_flank_sums(c, fit, q, dist, inlier),
         profile=_profile(c, fit, q, np.abs(dist.sd) < 0.15) if s.last else np.zeros((0, 3)),
+        profile_axes=c.toward_axes(fit.theta),
         reference=reference,
         section_rms_mm=rms,
         from_nominal=from_nominal,

@@ -161,16 +161,21 @@ def width_errors(
 ) -> dict[str, float]:
     """Worst errors of the measured bends' sections (measured: the analysis' bends, in the
     truth's order) against :func:`geometry.deformed_wire.bend_section_truth`: "width_mm" (inner
-    and outer width), "keystone_err" (ratio); nan where no bend reports them."""
-    widths, keystones = [], []
+    and outer width), "keystone_err" (ratio), nan where no bend reports them; and
+    "widths_unmeasured", how many inner and outer widths the scan did not measure (None)."""
+    widths, keystones, unmeasured = [], [], 0
     for m, t in zip(measured, truth):
-        if "inner_width_mm" in m:
-            widths += [abs(m["inner_width_mm"] - t["inner_width_mm"])]
-            widths += [abs(m["outer_width_mm"] - t["outer_width_mm"])]
+        for key in ("inner_width_mm", "outer_width_mm"):
+            if m.get(key) is not None:
+                widths.append(abs(m[key] - t[key]))
+            else:  # (absent: a bend without a station in its arc)
+                unmeasured += 1
+        if m.get("keystone_ratio") is not None:
             keystones.append(abs(m["keystone_ratio"] - t["keystone_ratio"]))
     return {
         "width_mm": max(widths) if widths else float("nan"),
         "keystone_err": max(keystones) if keystones else float("nan"),
+        "widths_unmeasured": float(unmeasured),
     }
 
 

@@ -25,6 +25,7 @@ from typing import Any, cast
 
 import numpy as np
 
+from geometry.bent_section import SECTION_KEYS as BEND_SECTION_KEYS
 from geometry.elements import Element, bends, reverse_elements, wrap_deg
 
 
@@ -60,25 +61,18 @@ class Match:
             "elements": self.elements,
         }
 
-    def sections(self) -> list[dict[str, float]]:
-        """Per bend, in the design's order, the keys of :data:`SECTION_KEYS` it has."""
+    def sections(self) -> list[dict[str, float | None]]:
+        """Per bend, in the design's order, the keys of :data:`SECTION_KEYS` it has (None: not
+        measured)."""
         return [
-            {k: cast(dict[str, float], b)[k] for k in SECTION_KEYS if k in b}
+            {k: cast(dict[str, float | None], b)[k] for k in SECTION_KEYS if k in b}
             for b in bends(self.elements)
         ]
 
 
-#: a bend's section as bent, as the geometry model reports it (geometry.bent_section)
-SECTION_KEYS = (
-    "inner_width_mm",
-    "outer_width_mm",
-    "section_height_mm",
-    "keystone_ratio",
-    "inner_width_ratio",
-    "outer_width_ratio",
-    "section_height_ratio",
-    "section_coverage",
-)
+#: a bend's section as bent, as the geometry model reports it (a quantity it did not measure:
+#: None, JSON null)
+SECTION_KEYS = (*BEND_SECTION_KEYS, "section_coverage")
 
 
 def _pattern(elements: Sequence[Element]) -> str:

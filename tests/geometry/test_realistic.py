@@ -30,15 +30,10 @@ def _score(tmp_path, case, artifact, cloud, seed, nominal=True):
     return a, compare(a, els, wire, s.result.pose, truth)
 
 
-#: the bound is short here: the 3-D part's R 2 mm bend across the narrow side (keystone nu 0.5,
-#: +-27 % of the width, seen from above as a cloud) reads its widths 0.059 mm off (bound 0.05)
-_WIDTH_SHORT = pytest.mark.xfail(strict=True, reason="issue 9: width bound short (0.059 mm)")
-
-
 @pytest.mark.parametrize(
     "case, cloud, seed",
     [("paper_3x60", False, 1), ("paper_3x60", True, 2), ("spatial_4bend", False, 3),
-     pytest.param("spatial_4bend", True, 4, marks=_WIDTH_SHORT)],
+     ("spatial_4bend", True, 4)],
 )  # fmt: skip
 def test_combined_artifacts_within_bounds(tmp_path, case, cloud, seed):
     """Keystone nu 0.5 + one-sided (three views from above) + stripped ends + noise + holes."""
