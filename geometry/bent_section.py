@@ -82,7 +82,7 @@ def section_figures(
         return {}
     out: dict[str, Any] = {"section_coverage": float(np.median(coverage))}
     middle = bend_stations(cl, arc_in_mm, arc_out_mm, CORE_SHARE)
-    core = middle[st.valid[middle]]
+    core = middle[(st.fitted if len(st.fitted) else st.valid)[middle]]
     row = 0 if axis == "h" else 1
     across, along = (cl.width_mm, cl.height_mm) if axis == "h" else (cl.height_mm, cl.width_mm)
     line = _faces_line(cl, core, row)

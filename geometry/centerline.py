@@ -68,7 +68,9 @@ class Stations:
     flank_sums (k, 2, 5) the regression sums of :class:`geometry.passes.SectionPass` (oriented
     toward the curvature center, so they do not change when the centerline is reversed), its
     profile (j, 3): the points near their contours (station, x, y), mm, the directions of those
-    x and y, profile_axes (k, 2, 3), and the stations' centers_mm (k, 3)."""
+    x and y, profile_axes (k, 2, 3), the stations' centers_mm (k, 3) and fitted (k,) bool: the
+    valid ones and the sections whose centers the course check dropped (their points are where
+    they are)."""
 
     arc_mm: np.ndarray
     valid: np.ndarray
@@ -79,6 +81,7 @@ class Stations:
     profile: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     profile_axes: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 3)))
     centers_mm: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    fitted: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
 
     def reversed(self, length_mm: float) -> Stations:
         """The same stations from the other end of a centerline length_mm long."""
@@ -94,6 +97,7 @@ class Stations:
             ),
             profile_axes=self.profile_axes[::-1].copy(),
             centers_mm=self.centers_mm[::-1].copy(),
+            fitted=self.fitted[::-1].copy(),
         )
 
 
@@ -307,6 +311,7 @@ def _stations(p: SectionPass, out_pts: np.ndarray, arc_u: np.ndarray) -> Station
         profile=p.profile,
         profile_axes=p.profile_axes,
         centers_mm=p.centers,
+        fitted=p.fitted.copy(),
     )
 
 

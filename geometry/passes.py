@@ -95,7 +95,8 @@ class Start:
 @dataclass
 class SectionPass:
     """A section pass's cuts: samples (n, 3) mm spacing_mm apart, their fitted keystones, centers
-    (n, 3) mm, width axes a_w (n, 3), valid (n,) bool, coverage; flank_sums (n, 2, 5): per
+    (n, 3) mm, width axes a_w (n, 3), valid (n,) bool, fitted (n,) bool the valid ones and the
+    sections whose centers the course check dropped, coverage; flank_sums (n, 2, 5): per
     station the sums (1, y, y^2, |x|, |x| y) of the points on the flanks (row 0, y toward the
     curvature center in the height direction) and (1, x, x^2, |y|, |y| x) on the flats (row 1,
     x toward it in the width direction), mm; profile (k, 3): the last pass's points near their
@@ -111,6 +112,7 @@ class SectionPass:
     centers: np.ndarray
     a_w: np.ndarray
     valid: np.ndarray
+    fitted: np.ndarray
     coverage: Coverage
     flank_sums: np.ndarray
     profile: np.ndarray
@@ -283,6 +285,7 @@ def section_pass(
         raise ScanError(_few_sections_reason(cov, name))
     valid &= in_line(fit.theta, valid, c.spacing_mm)
     centers = c.centers(fit.center)
+    fitted = valid.copy()  # sections, some of them off the course
     valid = on_course(centers, valid, c.spacing_mm)
     a_w = c.width_axes(fit.theta)
     lo, hi = np.flatnonzero(valid)[[0, -1]]
@@ -296,6 +299,7 @@ def section_pass(
         centers=centers,
         a_w=a_w,
         valid=valid,
+        fitted=fitted,
         coverage=cov,
         flank_sums=_flank_sums(c, fit, q, dist, inlier),
         profile=_profile(c, fit, q, np.abs(dist.sd) < 0.15) if s.last else np.zeros((0, 3)),

@@ -39,6 +39,7 @@ def test_combined_artifacts_within_bounds(tmp_path, case, cloud, seed):
     """Keystone nu 0.5 + one-sided (three views from above) + stripped ends + noise + holes."""
     a, err = _score(tmp_path, case, "combined", cloud, seed)
     assert accuracy.within_bounds(err) == [], err
+    assert err["widths_unmeasured"] == 0  # every side of these bends shows enough of itself
     assert a.to_dict()["wire_from_nominal"]  # the face on the table was never seen
 
 
