@@ -47,7 +47,7 @@ from typing import Any, cast
 import numpy as np
 
 from geometry import io, readers
-from geometry.bent_section import WIDTH_KEYS
+from geometry.bent_section import SECTION_KEYS
 from geometry.centerline import WireCenterline, centerline_from_points
 from geometry.elements import Bend, Element, bends
 from geometry.errors import ScanError
@@ -299,7 +299,7 @@ def _lines_measured(line_sections: list[int], name: str) -> None:
 def _covered(elems: list[Element]) -> list[Element]:
     """The coverage contract of a bend's arc: a bend whose section was seen less than
     MIN_RADIUS_COVERAGE keeps its angle (its straights give it) and its radius and section
-    (RADIUS_KEYS, WIDTH_KEYS) are None, and so are the lengths of the elements beside it (they
+    (RADIUS_KEYS, SECTION_KEYS) are None, and so are the lengths of the elements beside it (they
     end at its fillet's tangent points): each named in its element's ``unmeasured`` list with
     the reason and figure. A copy."""
     out = [cast(dict[str, Any], dict(e)) for e in elems]
@@ -315,7 +315,7 @@ def _covered(elems: list[Element]) -> list[Element]:
             continue
         needed = f"{100 * MIN_RADIUS_COVERAGE:.0f} % needed"
         reason = f"{figure}, {needed} for its radius, its section and the lengths of its straights"
-        _unmeasured(e, RADIUS_KEYS + WIDTH_KEYS, reason)
+        _unmeasured(e, RADIUS_KEYS + SECTION_KEYS, reason)
         for j in (i - 1, i + 1):
             if 0 <= j < len(out) and out[j]["kind"] != "B":
                 _unmeasured(out[j], ("length_mm",), reason)  # it ends at the tangent point
@@ -323,14 +323,13 @@ def _covered(elems: list[Element]) -> list[Element]:
 
 
 def _unmeasured(e: dict[str, Any], keys: tuple[str, ...], reason: str) -> None:
-    """Set keys of element e to None, each named with the reason in its ``unmeasured`` list
-    (once). In place."""
-    e["unmeasured"] = list(e.get("unmeasured", ()))  # (a copy: the input's list stays)
-    named = {u["quantity"] for u in e["unmeasured"]}
+    """Set keys of element e to None, each named with the reason in its ``unmeasured`` list,
+    which replaces an earlier reason for that key (a width unseen in a bend seen 3 %: the
+    coverage is why). In place."""
+    e["unmeasured"] = [u for u in e.get("unmeasured", ()) if u["quantity"] not in keys]
     for q in keys:
         e[q] = None
-        if q not in named:
-            e["unmeasured"].append({"quantity": q, "reason": reason})
+        e["unmeasured"].append({"quantity": q, "reason": reason})
 
 
 def _mirror_free(cl: WireCenterline, elems: list[Element]) -> None:

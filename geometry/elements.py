@@ -23,7 +23,7 @@ only the required keys (:data:`DESIGN_KEYS`). A measured quantity the scan does 
 coverage contract, :func:`geometry.analyze._covered`) is None, never a made-up number, and
 named in the element's ``unmeasured`` list with its reason (``{"quantity": key, "reason": ...}``):
 a bend seen too little for its radius and section, and the straights that end at its tangent
-points. A design's values are always numbers.
+points; a bend's width whose side the scan does not show. A design's values are always numbers.
 
 Elements are plain dicts typed as :class:`typing.TypedDict`, so they are JSON as they stand: files
 and the CLI read and write them with :mod:`json` at the edges, everything in between passes these

@@ -95,11 +95,13 @@ class Start:
 @dataclass
 class SectionPass:
     """A section pass's cuts: samples (n, 3) mm spacing_mm apart, their fitted keystones, centers
-    (n, 3) mm, width axes a_w (n, 3), valid (n,) bool, coverage; flank_sums (n, 2, 5): per
+    (n, 3) mm, width axes a_w (n, 3), valid (n,) bool, fitted (n,) bool the valid ones and the
+    sections whose centers the course check dropped, coverage; flank_sums (n, 2, 5): per
     station the sums (1, y, y^2, |x|, |x| y) of the points on the flanks (row 0, y toward the
     curvature center in the height direction) and (1, x, x^2, |y|, |y| x) on the flats (row 1,
     x toward it in the width direction), mm; profile (k, 3): the last pass's points near their
-    contours (station, x, y toward the curvature center) mm, for :mod:`geometry.mid_plane`; the
+    contours (station, x, y toward the curvature center) mm, for :mod:`geometry.mid_plane`, and
+    profile_axes (n, 2, 3) the directions of its x and y per station (:meth:`Cuts.toward_axes`); the
     reference section and its rms (mm) and which
     dimensions came from the nominal; the leg ends (start, end) (3,) mm; the next polyline poly
     (k, 3) mm; dropped: rows of the cloud found off the wire's contour."""
@@ -110,9 +112,11 @@ class SectionPass:
     centers: np.ndarray
     a_w: np.ndarray
     valid: np.ndarray
+    fitted: np.ndarray
     coverage: Coverage
     flank_sums: np.ndarray
     profile: np.ndarray
+    profile_axes: np.ndarray
     reference: Section
     section_rms_mm: float
     from_nominal: tuple[str, ...]
@@ -281,6 +285,7 @@ def section_pass(
         raise ScanError(_few_sections_reason(cov, name))
     valid &= in_line(fit.theta, valid, c.spacing_mm)
     centers = c.centers(fit.center)
+    fitted = valid.copy()  # sections, some of them off the course
     valid = on_course(centers, valid, c.spacing_mm)
     a_w = c.width_axes(fit.theta)
     lo, hi = np.flatnonzero(valid)[[0, -1]]
@@ -294,9 +299,11 @@ def section_pass(
         centers=centers,
         a_w=a_w,
         valid=valid,
+        fitted=fitted,
         coverage=cov,
         flank_sums=_flank_sums(c, fit, q, dist, inlier),
         profile=_profile(c, fit, q, np.abs(dist.sd) < 0.15) if s.last else np.zeros((0, 3)),
+        profile_axes=c.toward_axes(fit.theta),
         reference=reference,
         section_rms_mm=rms,
         from_nominal=from_nominal,

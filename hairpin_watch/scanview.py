@@ -71,18 +71,26 @@ def read_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray] | None:
         return None
 
 
-def element_spans(elements: Sequence[Mapping[str, Any]], n_points: int) -> np.ndarray:
+def element_spans(
+    elements: Sequence[Mapping[str, Any]], n_points: int, total_mm: float | None = None
+) -> np.ndarray:
     """(len(elements) + 1,) point indices where each element starts along a centerline of
     n_points points, from the elements' lengths (bend arcs: centerline radius x angle), scaled to
-    the centerline (the analysis may cut the ends a little)."""
-    lengths = []
+    the centerline (the analysis may cut the ends a little). A length the scan did not measure
+    (None: a bend seen too little for its radius, the straights beside it) gets an equal share of
+    what the measured ones leave of ``total_mm``, the centerline's length (none without it)."""
+    lengths: list[float | None] = []
     for e in elements:
         if e.get("kind") == "B":
             r = e.get("centerline_radius_mm", e.get("radius_mm"))
-            lengths.append(float(r or 0.0) * np.radians(float(e.get("angle_deg", 0.0))))
-        else:  # (None: a length the scan did not measure, drawn as none)
-            lengths.append(float(e.get("length_mm") or 0.0))
-    cum = np.concatenate([[0.0], np.cumsum(lengths)])
+            angle = e.get("angle_deg")
+            lengths.append(None if r is None or angle is None else r * np.radians(angle))
+        else:
+            lengths.append(e.get("length_mm"))
+    known = sum(v for v in lengths if v is not None)
+    n_unknown = sum(v is None for v in lengths)
+    share = max(float(total_mm) - known, 0.0) / n_unknown if n_unknown and total_mm else 0.0
+    cum = np.concatenate([[0.0], np.cumsum([share if v is None else v for v in lengths])])
     if cum[-1] <= 0:
         return np.linspace(0, n_points - 1, len(elements) + 1).astype(int)
     return np.round(cum / cum[-1] * (n_points - 1)).astype(int)
@@ -232,7 +240,7 @@ def log_part(
             ),
         )
     rec.log(f"{MEASURED}/centerline", rr.LineStrips3D([c], colors=[(90, 90, 90)], radii=0.15))
-    spans = element_spans(elements, len(c))
+    spans = element_spans(elements, len(c), float(np.linalg.norm(np.diff(c, axis=0), axis=1).sum()))
     k = 0
     for i, e in enumerate(elements):  # every element every scan (or a flat clear): no stale strip
         seg = c[spans[i] : spans[i + 1] + 1]

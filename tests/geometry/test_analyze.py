@@ -142,7 +142,7 @@ def test_a_bend_seen_too_little_for_its_radius_keeps_its_angle_and_says_why_the_
     section and the lengths of the straights that end at its tangent points are None, each named
     with the figure rounded down (29.7 % is "29 % of its section seen", never "30 %"); at the line
     everything is measured; the input is not changed."""
-    from geometry.analyze import MIN_RADIUS_COVERAGE, RADIUS_KEYS, WIDTH_KEYS, _covered
+    from geometry.analyze import MIN_RADIUS_COVERAGE, RADIUS_KEYS, SECTION_KEYS, _covered
 
     bend = {"kind": "B", "angle_deg": 60.0, "radius_mm": 4.0, "axis": "h", "rotation_deg": 0.0}
     bend |= {"centerline_radius_mm": 5.2, "inner_width_mm": 4.6, "keystone_ratio": 1.02}
@@ -162,9 +162,9 @@ def test_a_bend_seen_too_little_for_its_radius_keeps_its_angle_and_says_why_the_
         "lengths of its straights"
     )
     assert seen["angle_deg"] == 60.0 and seen["axis"] == "h"
-    assert all(seen[q] is None for q in RADIUS_KEYS + WIDTH_KEYS)
+    assert all(seen[q] is None for q in RADIUS_KEYS + SECTION_KEYS)
     assert seen["unmeasured"] == [
-        {"quantity": q, "reason": reason} for q in RADIUS_KEYS + WIDTH_KEYS
+        {"quantity": q, "reason": reason} for q in RADIUS_KEYS + SECTION_KEYS
     ]
     assert out[0]["length_mm"] is None and out[2]["length_mm"] is None
     assert out[2]["unmeasured"] == [{"quantity": "length_mm", "reason": reason}]

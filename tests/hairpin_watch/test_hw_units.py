@@ -298,3 +298,23 @@ def test_the_cheap_file_checks_carry_their_reject_kind(tmp_path):
         check_file(tmp_path / "nothing.stl")
     assert empty.value.kind is RejectKind.EMPTY and empty.value.reason == "empty file"
     check_file(tmp_path / "part.STL")  # the suffix in any case; content is the geometry's job
+
+
+def test_the_scan_view_places_the_elements_of_a_part_with_a_length_not_measured():
+    """A bend seen too little has no radius and its straights no length (the coverage contract):
+    the view shares out what the measured elements leave of the centerline, never zero."""
+    from hairpin_watch.scanview import element_spans
+
+    full = [
+        {"kind": "S", "length_mm": 20.0},
+        {"kind": "B", "centerline_radius_mm": 10.0, "angle_deg": 90.0},  # 15.71 mm of arc
+        {"kind": "S", "length_mm": 30.0},
+    ]
+    total_mm = 20.0 + 10.0 * np.pi / 2 + 30.0
+    assert element_spans(full, 1001, total_mm).tolist() == element_spans(full, 1001).tolist()
+    unseen = [{**full[0]}, {"kind": "B", "centerline_radius_mm": None, "angle_deg": 90.0},
+              {"kind": "S", "length_mm": None}]  # fmt: skip
+    spans = element_spans(unseen, 1001, total_mm)
+    assert spans[0] == 0 and spans[-1] == 1000
+    assert spans[1] == round(20.0 / total_mm * 1000)  # the measured straight where it is
+    assert spans[2] - spans[1] == spans[3] - spans[2] > 300  # the rest shared, not drawn as none
