@@ -14,7 +14,7 @@ A section is ``(hw, hh, r)``: half width, half height, edge radius, mm, width >=
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.signal import savgol_filter
@@ -43,6 +43,7 @@ from geometry.section import (
     to_section_frame,
     toward_unseen,
 )
+from geometry.spikes import spike_points
 
 Section = tuple[float, float, float]
 
@@ -152,9 +153,17 @@ def _box_section(ext: np.ndarray, cnt: np.ndarray, name: str) -> tuple[np.ndarra
     return good, float(hw0), float(hh0)
 
 
+def _boxes(c: Cuts) -> tuple[Cuts, tuple[np.ndarray, ...]]:
+    """The cuts without the spikes that hold their boxes' sides (:mod:`geometry.spikes`) and
+    their boxes (:func:`geometry.section.box_poses`)."""
+    spiked = spike_points(c.uv, c.sec, c.n_sec)
+    c = replace(c, uv=c.uv[~spiked], sec=c.sec[~spiked], index=c.index[~spiked])
+    return c, box_poses(c.uv, c.sec, c.n_sec)
+
+
 def box_pass(c: Cuts, carry: Carry, name: str) -> Carry:
     """Boxes only: their centers, smoothed, and the legs' ends give the next polyline."""
-    center, theta, ext, cnt = box_poses(c.uv, c.sec, c.n_sec)
+    c, (center, theta, ext, cnt) = _boxes(c)
     valid, hw0, hh0 = _box_section(ext, cnt, name)
     # an oblique cut (a corner the guess cuts short) has a box far larger than the wire's
     valid &= ~((ext[:, 0] > 1.6 * 2 * hw0) | (ext[:, 1] > 1.6 * 2 * hh0))
@@ -200,7 +209,7 @@ def first_start(c: Cuts, nominal: Section | None, name: str) -> tuple[Start, np.
     """The first section pass starts from boxes: the section is the nominal, or (none given)
     the boxes' percentiles refined once by a rounded-rectangle fit on the poses fitted from
     either axis. Returns the start and the good boxes' extents (k, 2) mm."""
-    center, theta, ext, cnt = box_poses(c.uv, c.sec, c.n_sec)
+    c, (center, theta, ext, cnt) = _boxes(c)
     good, hw0, hh0 = _box_section(ext, cnt, name)
     start: Section = nominal if nominal is not None else (hw0, hh0, 0.35 * hh0)
     center, theta = fit_poses_from_boxes(c.uv, c.sec, c.n_sec, start, center, theta, ext)

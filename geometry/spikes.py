@@ -1,0 +1,155 @@
+"""A scanner's spikes that hold a cut's bounding box: found before the box passes place boxes.
+
+A spike (a vertex or a sample thrown 0.3 to 2 mm along its normal) is, in a cut, a narrow line
+of points standing out of a face. The box passes place a cut by its bounding box, whose sides
+rest on the outermost points: one spike moves its box by half its length (on a realistic
+profile's 3-D part the box passes' course lay 0.2 mm off the wire in the median, 0.03 mm without
+spikes, and up to 0.8 mm off at a tight bend, farther than a section pass can pull a station
+from). A side held by a spike is told by its support: the points within BAND_MM of it span less
+than WIDE_MM without a gap, and lie inside the cut's extent along the side (a face's end seen
+edge-on, a flank's last arc or a strip, lies at the end of that extent, not inside it); peeled a
+band at a time, the side comes down to a face whose points span WIDE_MM, the points peeled lying
+along the side's normal (a face oblique to the box, peeled so, lies across it). Seen from above,
+a 3-D part's loop scan read with a fifth bend (a 60 deg bend split into 46.8 and 13.7 deg) and a
+near-square paper part's with a torsion of 180 deg in a leg: both started from such boxes. All
+lengths mm.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from geometry.section import box_poses
+
+#: a side's support: the points within this of it; a spike's foot stands this far above a face
+BAND_MM, FOOT_MM = 0.1, 0.03
+#: a face's support spans this without a gap of more than GAP_MM (or three times the cut's mean
+#: spacing of points along its box, when sparser: the box passes' cuts hold 50 to 150); a
+#: spike's less
+WIDE_MM, GAP_MM = 0.4, 0.12
+#: a spike stands this far inside the cut's extent along its side, or more
+INSIDE_MM = 0.3
+#: a spike is no longer than this (the scanner throws them up to 2 mm)
+REACH_MM = 2.2
+#: a box turned by more than this from its neighbours' is looked at along theirs too, deg
+TURN_DEG = 4.0
+
+
+def spike_points(uv: np.ndarray, sec: np.ndarray, n_sec: int) -> np.ndarray:
+    """(m,) bool: the points of the cuts (uv (m, 2) mm in cut sec (m,) of n_sec, in order along
+    the wire) that stand out of a face beyond a side of their cut's box
+    (:func:`geometry.section.box_poses`) as a spike does. Looked for along the box's axes and,
+    where they turn from its neighbours' by more than TURN_DEG, along theirs too: a spike turns
+    its cut's smallest box (by 15 deg for an L seen from above), and across a side turned so
+    far from its face the face's points show no WIDE_MM. The sides that hold no spike by their
+    outermost band (most of them) are told so for all cuts at once."""
+    theta = box_poses(uv, sec, n_sec)[1]
+    along = _neighbours_axes(theta)
+    turned = np.abs((theta - along + np.pi / 4) % (np.pi / 2) - np.pi / 4) > np.radians(TURN_DEG)
+    out = np.zeros(len(uv), bool)
+    order = np.argsort(sec, kind="stable")
+    ss = sec[order]
+    bounds = np.searchsorted(ss, np.arange(n_sec + 1))
+    count = np.diff(bounds)
+    for axes, cuts in ((theta, count >= 10), (along, (count >= 10) & turned)):
+        c, sn = np.cos(axes)[ss], np.sin(axes)[ss]
+        a = uv[order, 0] * c + uv[order, 1] * sn
+        b = -uv[order, 0] * sn + uv[order, 1] * c
+        perimeter = 2.0 * (_ptp(a, bounds) + _ptp(b, bounds))
+        gap = np.maximum(GAP_MM, 3.0 * perimeter / np.maximum(count, 1))
+        for outward, lateral in ((a, b), (-a, b), (b, a), (-b, a)):
+            for s in np.flatnonzero(cuts & ~_resting(outward, lateral, ss, gap)):
+                lo, hi = bounds[s], bounds[s + 1]
+                out[order[lo:hi]] |= _protrusion(outward[lo:hi], lateral[lo:hi], float(gap[s]))
+    return out
+
+
+def _neighbours_axes(theta: np.ndarray, half: int = 3) -> np.ndarray:
+    """(n,) rad: the box axes (mod 90 deg) of each cut's neighbours, half on either side (the
+    mean of 4 theta on the circle; theta (n,) rad)."""
+    z = np.pad(np.exp(4j * theta), half, mode="edge")
+    kernel = np.ones(2 * half + 1)
+    kernel[half] = 0.0
+    return np.angle(np.convolve(z, kernel, "valid")) / 4.0
+
+
+def _ptp(x: np.ndarray, bounds: np.ndarray) -> np.ndarray:
+    """The extent of x (m,) over each cut's run bounds[s]:bounds[s + 1] -> (n_sec,), 0 when
+    empty."""
+    out = np.zeros(len(bounds) - 1)
+    full = np.flatnonzero(np.diff(bounds) > 0)
+    if len(full):
+        out[full] = np.maximum.reduceat(x, bounds[full]) - np.minimum.reduceat(x, bounds[full])
+    return out
+
+
+def _resting(x: np.ndarray, y: np.ndarray, ss: np.ndarray, gap: np.ndarray) -> np.ndarray:
+    """(n_sec,) bool: the cuts (points x outward, y lateral (m,) mm, in cuts ss (m,) sorted,
+    gap (n_sec,) mm) whose side at their largest x holds no spike, as its outermost band (the
+    points within BAND_MM of it) shows: it spans WIDE_MM without a gap over gap (a face), or
+    it reaches within INSIDE_MM of an end of the cut's lateral extent (no spike's tip)."""
+    n_sec = len(gap)
+    top, lo, hi = np.full(n_sec, -np.inf), np.full(n_sec, np.inf), np.full(n_sec, -np.inf)
+    np.maximum.at(top, ss, x)
+    np.minimum.at(lo, ss, y)
+    np.maximum.at(hi, ss, y)
+    band = np.flatnonzero(x >= top[ss] - BAND_MM)
+    g, yb = ss[band], y[band]
+    o = np.lexsort((yb, g))
+    g, yb = g[o], yb[o]
+    # runs: consecutive lateral positions of one cut closer than its gap
+    first = np.flatnonzero(np.r_[True, (g[1:] != g[:-1]) | (np.diff(yb) > gap[g[1:]])])
+    length = np.maximum.reduceat(yb, first) - yb[first]
+    out = np.zeros(n_sec, bool)
+    np.logical_or.at(out, g[first], length >= WIDE_MM)
+    edge = (yb < lo[g] + INSIDE_MM) | (yb > hi[g] - INSIDE_MM)
+    np.logical_or.at(out, g, edge)
+    return out
+
+
+def _protrusion(x: np.ndarray, y: np.ndarray, gap_mm: float) -> np.ndarray:
+    """(k,) bool: the points of one cut beyond the side at its largest x (k,) mm that stand out
+    of a face as a spike (lateral coordinate y (k,) mm; a face's points lie closer than gap_mm):
+    peeled a band at a time down to a face, they lie along a line within 45 deg of the side's
+    normal (a face oblique to the side, peeled so, lies across it). None when the side rests
+    on a face, or on a narrow support at the end of the cut's lateral extent."""
+    order = np.argsort(-x, kind="stable")
+    xs, ys = x[order], y[order]
+    lo, hi = float(ys.min()), float(ys.max())
+    none = np.zeros(len(x), bool)
+    k = 0
+    while k < len(xs) and xs[0] - xs[k] <= REACH_MM:
+        j = int(np.searchsorted(-xs, -(xs[k] - BAND_MM), side="right"))
+        band = ys[k:j]
+        if np.ptp(band) >= WIDE_MM and _run_mm(band, gap_mm) >= WIDE_MM:
+            if k == 0 or not _along_normal(xs[:k], ys[:k]):
+                return none
+            # and the spike's foot: above the face, in the band, below the spike
+            level = float(np.median(xs[k:j]))
+            below = (ys >= ys[:k].min() - gap_mm) & (ys <= ys[:k].max() + gap_mm)
+            out = none.copy()
+            out[order[: max(k, 1)]] = True
+            out[order[k:j][(xs[k:j] > level + FOOT_MM) & below[k:j]]] = True
+            return out
+        if band.min() < lo + INSIDE_MM or band.max() > hi - INSIDE_MM:
+            return none  # the side's end seen edge-on (a flank, an arc, a strip): no spike
+        k = j
+    return none
+
+
+def _along_normal(x: np.ndarray, y: np.ndarray) -> bool:
+    """Whether the points (x (k,), y (k,) mm) lie along a line within 45 deg of the x axis, to
+    within BAND_MM: a spike, not a face."""
+    if len(x) < 3 or np.ptp(x) < 1e-9:
+        return len(x) < 3
+    slope, icpt = np.polyfit(x, y, 1)
+    return bool(abs(slope) <= 1.0 and np.max(np.abs(y - (slope * x + icpt))) <= BAND_MM)
+
+
+def _run_mm(y: np.ndarray, gap_mm: float) -> float:
+    """The longest stretch (mm) of the lateral positions y (k,) without a gap over gap_mm."""
+    ys = np.sort(y)
+    breaks = np.flatnonzero(np.diff(ys) > gap_mm)
+    starts = np.r_[0, breaks + 1]
+    ends = np.r_[breaks, len(ys) - 1]
+    return float(np.max(ys[ends] - ys[starts]))

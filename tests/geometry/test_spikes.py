@@ -1,0 +1,80 @@
+"""A scanner's spikes in a cut: what holds a box's side (issue 9: the box passes' course of a
+one-sided 3-D part lay up to 0.8 mm off the wire at a spiked tight bend, and the part was read
+with a fifth bend). Truth: the section the samples are drawn on, the spike drawn apart."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from geometry.section import box_poses
+from geometry.spikes import spike_points
+from geometry.wire import rounded_rectangle
+
+HW, HH, R = 2.35, 1.28, 0.8  # the coated paper wire's half sizes and edge radius, mm
+
+
+def _seen_from_above(rng: np.random.Generator, theta: float) -> np.ndarray:
+    """One cut's samples (k, 2) mm, as a box pass sees them (about 100): the section's upper
+    flat, its arcs and one flank down to its lower arc (an L seen from above), noise 0.01 mm,
+    turned by theta rad."""
+    poly = rounded_rectangle(
+        {"width_mm": 2 * HW, "height_mm": 2 * HH, "edge_radius_mm": R},
+        segments_per_corner=16,
+        spacing_mm=0.1,
+    )
+    seen = poly[(poly[:, 1] > 0.0) | ((poly[:, 0] > 0.0) & (poly[:, 1] > -HH + 0.3))]
+    pts = seen + rng.normal(0.0, 0.01, seen.shape)
+    c, s = math.cos(theta), math.sin(theta)
+    return pts @ np.array([[c, s], [-s, c]])
+
+
+def _spike(at_mm: float, length_mm: float, theta: float, n: int = 25) -> np.ndarray:
+    """A spike's samples (n, 2) mm: a line out of the upper flat at x = at_mm, up to
+    length_mm above it, turned by theta rad."""
+    line = np.c_[np.full(n, at_mm), HH + np.linspace(0.02, length_mm, n)]
+    c, s = math.cos(theta), math.sin(theta)
+    return line @ np.array([[c, s], [-s, c]])
+
+
+def test_a_spike_out_of_a_face_is_found_and_the_box_comes_back_to_the_face():
+    """Seven cuts along a leg seen from above (an L: one flat and one flank); a 1.5 mm spike out
+    of the middle one's flat holds its box's upper side (and turns it); the spike's samples
+    more than 0.2 mm off the flat are found, none of the L's, and the box without them is the
+    L's (center within 0.05 mm, against 0.5 with the spike)."""
+    rng = np.random.default_rng(5)
+    theta = 0.3
+    cuts = [_seen_from_above(rng, theta) for _ in range(7)]
+    spike = _spike(-0.9, 1.5, theta)
+    spiked = np.concatenate([cuts[3], spike])
+    uv = np.concatenate(cuts[:3] + [spiked] + cuts[4:])
+    sec = np.repeat(
+        np.arange(7), [len(c) for c in cuts[:3]] + [len(spiked)] + [len(c) for c in cuts[4:]]
+    )
+    found = spike_points(uv, sec, 7)
+    mine = sec == 3
+    off_flat = np.linspace(0.02, 1.5, len(spike)) > 0.2
+    assert found[mine][len(cuts[3]) :][off_flat].all()
+    assert not found[mine][: len(cuts[3])].any() and not found[~mine].any()
+    one = np.zeros(len(spiked), int)
+    clean = box_poses(cuts[3], np.zeros(len(cuts[3]), int), 1)[0]
+    cleaned = box_poses(spiked[~found[mine]], one[~found[mine]], 1)[0]
+    assert np.linalg.norm(box_poses(spiked, one, 1)[0] - clean) > 0.5  # what the spike did
+    assert np.linalg.norm(cleaned - clean) < 0.05
+
+
+def test_a_section_without_spikes_keeps_every_sample():
+    """The L itself: its flank's free end (seen edge-on by the box's lower side) and its arcs
+    are no spikes, in any pose; nor is a whole section's contour."""
+    rng = np.random.default_rng(8)
+    for theta in np.linspace(0.0, math.pi, 7):
+        section = _seen_from_above(rng, float(theta))
+        sec = np.zeros(len(section), int)
+        assert not spike_points(section, sec, 1).any()
+    poly = rounded_rectangle(
+        {"width_mm": 2 * HW, "height_mm": 2 * HH, "edge_radius_mm": R}, spacing_mm=0.1
+    )
+    whole = poly + rng.normal(0.0, 0.01, poly.shape)
+    sec = np.zeros(len(whole), int)
+    assert not spike_points(whole, sec, 1).any()
