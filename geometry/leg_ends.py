@@ -26,6 +26,9 @@ LEG_FIT_MM = 25.0
 GOOD_RUN_MM = 1.0
 #: lateral cells in which the farthest sample is taken, mm (see _cells_top)
 CELL_MM = 0.4
+#: the finished centerline's end is as far as this share of the lateral cells reach (see
+#: _cells_top)
+CELLS_SHARE = 0.2
 
 
 def end_position(
@@ -35,13 +38,15 @@ def end_position(
     reach_mm: float,
     aw: np.ndarray | None = None,
     ideal: tuple[float, float, float] | None = None,
+    cells_reach: bool = False,
 ) -> float | None:
     """How far beyond anchor (3,) along d (3,) (unit, outward) the wire's surface samples go, mm;
     None when fewer than 20 samples are near.
 
     Without the section, samples within reach_mm of the line count. With it (aw (3,) width axis,
     ideal (hw, hh, r) mm) only samples on or inside the wire's contour count, so a fragment
-    beside the end cannot lengthen the leg.
+    beside the end cannot lengthen the leg. cells_reach: the end as far as CELLS_SHARE of the lateral
+    cells reach, not their median (:func:`_cells_top`).
     """
     rel = points - anchor
     proj = rel @ d
@@ -60,7 +65,7 @@ def end_position(
     pr, uv = proj[keep], uv[keep]
     if len(pr) < 20:
         return None
-    top = min(_dense_top(np.sort(pr)), _cells_top(uv, pr))
+    top = min(_dense_top(np.sort(pr)), _cells_top(uv, pr, CELLS_SHARE if cells_reach else 0.5))
     # an end face (even a partial one) is a dense sheet of samples at the end: its mean is
     # unbiased, while the top quantile of noisy samples sits ~3 sigma beyond the end
     sheet = pr[pr > top - 0.06]
@@ -72,17 +77,22 @@ def end_position(
     return top
 
 
-def _cells_top(uv: np.ndarray, pr: np.ndarray, cell_mm: float = CELL_MM) -> float:
-    """The end as most of the section shows it: the median over lateral cells (uv (k, 2) mm,
-    cell_mm square) of the farthest projection pr (k,) in each. A spike on an end face throws
-    its faces' samples a millimetre beyond the end, many of them, but over a cell or two."""
+def _cells_top(uv: np.ndarray, pr: np.ndarray, share: float, cell_mm: float = CELL_MM) -> float:
+    """The end as the section's lateral cells (uv (k, 2) mm, cell_mm square) show it: as far as
+    share of them reach (0.5: their median), by the farthest projection pr (k,) in each. A
+    spike on an end face throws its faces' samples a millimetre beyond the end, many of them,
+    but over a few cells; and a leg seen from above has cells that end early, where a hole, the
+    end face cut away or a face no view sees leaves them (their median read 3-D parts' legs up
+    to 2.0 mm short: the end 1.9 mm inside the wire's)."""
     key = np.floor(uv / cell_mm).astype(np.int64)
     key -= key.min(axis=0)
     # one integer a cell (the same cells as the pairs'; the median takes no order of them)
     _, cell = np.unique(key[:, 0] * (int(key[:, 1].max()) + 1) + key[:, 1], return_inverse=True)
     top = np.full(int(cell.max()) + 1, -np.inf)
     np.maximum.at(top, cell.ravel(), pr)
-    return float(np.median(top))
+    if share == 0.5:
+        return float(np.median(top))
+    return float(np.sort(top)[-max(int(round(share * len(top))), 1)])
 
 
 def _dense_top(pr: np.ndarray, band_mm: float = 0.1, count: int = 10) -> float:
@@ -148,10 +158,14 @@ def trimmed_ends(
     a_w: np.ndarray,
     points: np.ndarray,
     ideal: tuple[float, float, float],
+    final: bool = False,
 ) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
     """Both ends of the ordered section centers (m, 3) mm with width axes a_w (m, 3): the poor
     cuts at each end dropped (:func:`trim_leg_end`), each end where the surface samples points
-    (n, 3) on the ideal section (hw, hh, r) mm stop along the leg's line.
+    (n, 3) on the ideal section (hw, hh, r) mm stop along the leg's line. final: the finished
+    centerline's ends (as far as CELLS_SHARE of the lateral cells reach); a pass's course keeps
+    its cells' median, since the cuts of every later pass hang on its ends (a bend's widths
+    moved by up to 0.04 mm with the ends moved by 0.05 mm).
 
     Returns (the centers kept (k, 3), (start point (3,), end point (3,)) mm).
     """
@@ -160,7 +174,8 @@ def trimmed_ends(
     for side in (0, 1):
         n_keep, anchor, d = _leg_line(centers, side)
         kept.append(n_keep)
-        ext = end_position(points, anchor, d, reach, a_w[-1] if side == 1 else a_w[0], ideal)
+        aw = a_w[-1] if side == 1 else a_w[0]
+        ext = end_position(points, anchor, d, reach, aw, ideal, cells_reach=final)
         ends.append(anchor + max(ext or 0.0, 0.0) * d)
     return centers[len(centers) - kept[0] : kept[1]], (ends[0], ends[1])
 

@@ -294,7 +294,7 @@ def section_pass(
     a_w = c.width_axes(fit.theta)
     lo, hi = np.flatnonzero(valid)[[0, -1]]
     filled = fill_gaps(c.samples, centers, valid)
-    vc, ends = trimmed_ends(filled, a_w[lo : hi + 1], c.points, reference)
+    vc, ends = trimmed_ends(filled, a_w[lo : hi + 1], c.points, reference, final=s.last)
     rms = float(np.sqrt(np.mean(fit.rms[valid] ** 2)))
     return SectionPass(
         samples=c.samples,

@@ -43,11 +43,29 @@ def test_a_spike_on_the_end_face_does_not_lengthen_the_leg():
     with_spikes = np.concatenate([pts] + cones)
     d, anchor = np.array([1.0, 0.0, 0.0]), np.array([-5.0, 0.0, 0.0])
     aw = np.array([0.0, 1.0, 0.0])
-    clean = end_position(pts, anchor, d, 4.0, aw, (HW, HH, R))
-    spiked = end_position(with_spikes, anchor, d, 4.0, aw, (HW, HH, R))
-    assert clean is not None and spiked is not None
-    assert abs(clean - 5.0) < 0.01
-    assert abs(spiked - 5.0) < 0.02, spiked
+    for cells_reach in (False, True):  # a pass's course, the finished centerline
+        clean = end_position(pts, anchor, d, 4.0, aw, (HW, HH, R), cells_reach)
+        spiked = end_position(with_spikes, anchor, d, 4.0, aw, (HW, HH, R), cells_reach)
+        assert clean is not None and spiked is not None
+        assert abs(clean - 5.0) < 0.01
+        assert abs(spiked - 5.0) < 0.02, spiked
+
+
+def test_a_leg_seen_from_above_ends_where_its_surface_ends():
+    """A leg seen from above (its lower flat never seen) whose last 2 mm show one flank and a
+    part of the upper flat (a hole there, the end face cut away): most of its lateral cells
+    end early, yet the finished centerline's end is where the surface seen ends (within
+    0.05 mm; their median read it 1.1 mm short)."""
+    rng = np.random.default_rng(11)
+    pts = _leg_end_samples(rng)
+    x, y, z = pts.T
+    seen = (z > -HH + 0.05) & (x < -0.1)  # no lower flat nor end face: the surface ends at -0.1
+    early = (x > -2.0) & ((y < -HW + 0.05) | ((z > HH - 0.05) & (y < 0.6)))
+    d, anchor = np.array([1.0, 0.0, 0.0]), np.array([-5.0, 0.0, 0.0])
+    aw = np.array([0.0, 1.0, 0.0])
+    end = end_position(pts[seen & ~early], anchor, d, 4.0, aw, (HW, HH, R), cells_reach=True)
+    assert end is not None
+    assert abs(end - 4.9) < 0.05, end
 
 
 class _Line:
