@@ -134,17 +134,18 @@ def _orient(cl: WireCenterline, elems_fwd: list[Element]) -> bool:
     return tuple(b) < tuple(a)
 
 
-def _elements_of(cl: WireCenterline) -> list[Element]:
+def _elements_of(cl: WireCenterline, points: np.ndarray) -> list[Element]:
     """The design elements along the centerline's direction, the curvature's segmentation
-    corrected by what the elements show (:func:`_merged`, up to MERGE_ROUNDS times)."""
+    corrected by what the elements show (:func:`_merged`, up to MERGE_ROUNDS times); points
+    (n, 3) mm: the surface samples, for the bends' radii off their faces."""
     regs = regions(cl)
-    elems = extract_elements(cl, regs)[0]
+    elems = extract_elements(cl, regs, points)[0]
     for _ in range(MERGE_ROUNDS):
         merged = _merged(regs, elems)
         if merged is None:
             break
         regs = merged
-        elems = extract_elements(cl, regs)[0]
+        elems = extract_elements(cl, regs, points)[0]
     return elems
 
 
@@ -224,10 +225,10 @@ def analyze_points(
     with timed(stages, "checks"):
         _plausible(cl, name, pts)
     with timed(stages, "elements"):
-        elems = _elements_of(cl)
+        elems = _elements_of(cl, pts)
         if _orient(cl, elems) != reverse:
             cl = cl.reversed()
-            elems = _elements_of(cl)
+            elems = _elements_of(cl, pts)
         _mirror_free(cl, elems)
         _covered(elems, name)
     wire = {"width_mm": cl.width_mm, "height_mm": cl.height_mm, "edge_radius_mm": cl.edge_radius_mm}

@@ -15,7 +15,8 @@ axis ``a_h = t x a_w`` (``t`` the tangent along the element order); the first be
 ``+a_h`` (axis ``h``) or ``+a_w`` (axis ``w``), and later rotations are signed about ``t``.
 
 The geometry model adds measured extras to a bend (``centerline_radius_mm``, ``arc_length_mm``,
-``radius_se_mm``, ``bend_angle_integral_deg``, and its section as bent: ``inner_width_mm``,
+``radius_se_mm``, ``bend_angle_integral_deg``, ``radius_from`` with ``face_radius_mm`` and
+``face_radius_se_mm``, see :mod:`geometry.face_radius`, and its section as bent: ``inner_width_mm``,
 ``outer_width_mm``, ``section_height_mm``, ``keystone_ratio``, ``inner_width_ratio``,
 ``outer_width_ratio``, ``section_height_ratio``, ``section_coverage``, see
 :mod:`geometry.bent_section`); they are optional (``NotRequired``), and a design file carries
@@ -52,6 +53,10 @@ class Bend(TypedDict):
     arc_length_mm: NotRequired[float]
     radius_se_mm: NotRequired[float]
     bend_angle_integral_deg: NotRequired[float]
+    # where radius_mm comes from ("centerline" or "centerline+face") and the faces' own reading
+    radius_from: NotRequired[Literal["centerline", "centerline+face"]]
+    face_radius_mm: NotRequired[float]
+    face_radius_se_mm: NotRequired[float]
     # the section as bent (geometry.bent_section): across the bending plane at the inner and
     # outer end of the straight faces, in the plane, their ratios to the straights', seen share
     inner_width_mm: NotRequired[float]

@@ -13,6 +13,10 @@ between the tangent points (less TANGENT_MARGIN_MM) and the fillets once more.
   fitted for its one free parameter, parameterized by its tangent point on the first line.
   Using the transitions too makes short arcs as well determined as long ones.
   radius_mm (inner, as scanned) = centerline radius - extent / 2; radius_se_mm its standard error.
+  Given the scan's surface points, the bend's seen inner and outer faces read the radius too
+  (:mod:`geometry.face_radius`, independent of where the stations' centers were placed), and
+  radius_mm is the two readings' inverse-variance mean (radius_from "centerline+face"); the
+  straights' lengths stay between the fillet's tangent points.
 - Straight lengths: between the tangent points of the fillets (and the leg ends).
 - Axis: where the curvature direction lies in the section frame (h: along a_h, w: along a_w).
 - rotation_deg: signed angle about the straight between two bends, from the previous bend's
@@ -34,6 +38,7 @@ from geometry.bent_section import bend_stations, section_figures
 from geometry.centerline import WireCenterline
 from geometry.elements import Bend, Element, Straight, Torsion, fit_line_robust
 from geometry.errors import ScanError
+from geometry.face_radius import radius_keys
 from geometry.segment import Region, torsion_ramp
 
 FIT_MARGIN_MM = 0.6  # beyond the curvature-threshold edge of a bend
@@ -295,7 +300,26 @@ def _bend(
         t_in=t_in,
         t_out=t_out,
         center=center,
+        plane=(origin, ey, p2, u2),
     )
+
+
+def _retangent(bi: dict[str, Any], rho_mm: float) -> None:
+    """Move bend bi's fillet (its center, tangent points, exit curvature direction) to the one
+    of centerline radius rho_mm tangent to the same two lines (:func:`fillet_fit`'s
+    parameterization); in place. A U bend (legs antiparallel) keeps its own."""
+    origin, ey, p2, u2 = bi["plane"]
+    d1 = bi["d1"]
+    n2 = np.array([-u2[1], u2[0]])
+    if abs(n2[0]) < 1e-3:
+        return
+    s1 = (rho_mm * (1.0 - n2[1]) + float(n2 @ p2)) / n2[0]
+    c2 = np.array([s1, rho_mm]) - rho_mm * n2
+    bi["center"] = origin + s1 * d1 + rho_mm * ey
+    bi["t_in"] = origin + s1 * d1
+    bi["t_out"] = origin + c2[0] * d1 + c2[1] * ey
+    bi["n_out"] = (bi["center"] - bi["t_out"]) / np.linalg.norm(bi["center"] - bi["t_out"])
+    bi["rho"] = rho_mm
 
 
 def _refit_lines(
@@ -325,11 +349,38 @@ def _refit_lines(
     return out
 
 
-def elements(cl: WireCenterline, regs: list[Region]) -> tuple[list[Element], dict[str, Any]]:
+def _second_round(
+    cl: WireCenterline,
+    r: Region,
+    l1: Line,
+    l2: Line,
+    first: dict[str, Any],
+    points: np.ndarray | None,
+) -> dict[str, Any]:
+    """Bend r's fillet again between the refitted lines l1 and l2, on the samples from its
+    first round's (first) tangent points +- FILLET_SIDE_MM; its radius off its faces too
+    (points, :func:`geometry.face_radius.radius_keys`), and its tangent points by that radius."""
+    s = cl.arc_mm
+    a0 = _nearest_arc(cl, first["t_in"]) - FILLET_SIDE_MM
+    a1 = _nearest_arc(cl, first["t_out"]) + FILLET_SIDE_MM
+    sel = np.flatnonzero((s >= a0) & (s <= a1))
+    shifted = one_sided_in_plane(cl, a0 + FILLET_SIDE_MM, a1 - FILLET_SIDE_MM, first["axis"])
+    bi = _bend(cl, r, l1, l2, sel, shifted)
+    bi["radius_keys"] = radius_keys(cl, bi, points)
+    if bi["radius_keys"]["radius_from"] != "centerline":
+        _retangent(bi, bi["radius_keys"]["centerline_radius_mm"])
+    return bi
+
+
+def elements(
+    cl: WireCenterline, regs: list[Region], points: np.ndarray | None = None
+) -> tuple[list[Element], dict[str, Any]]:
     """Design elements (:mod:`geometry.elements`) of a segmented centerline, and per-bend extras.
 
     Two rounds: lines from the curvature segmentation give the fillets' tangent points; the
     lines are fitted again on the whole straights between the tangent points, then the fillets.
+    points (n, 3) mm: the scan's surface samples, for the bends' radii read off their faces too
+    (None: from the fillets alone).
     """
     bends = [r for r in regs if r.kind == "B"]
     s = cl.arc_mm
@@ -340,16 +391,10 @@ def elements(cl: WireCenterline, regs: list[Region]) -> tuple[list[Element], dic
         for k, r in enumerate(bends)
     ]
     lines = _refit_lines(cl, lines, bend_info)
-    info2 = []
-    for k, r in enumerate(bends):
-        a0 = _nearest_arc(cl, bend_info[k]["t_in"]) - FILLET_SIDE_MM
-        a1 = _nearest_arc(cl, bend_info[k]["t_out"]) + FILLET_SIDE_MM
-        sel = np.flatnonzero((s >= a0) & (s <= a1))
-        shifted = one_sided_in_plane(
-            cl, a0 + FILLET_SIDE_MM, a1 - FILLET_SIDE_MM, bend_info[k]["axis"]
-        )
-        info2.append(_bend(cl, r, lines[k], lines[k + 1], sel, shifted))
-    bend_info = info2
+    bend_info = [
+        _second_round(cl, r, lines[k], lines[k + 1], bend_info[k], points)
+        for k, r in enumerate(bends)
+    ]
     # rotations between consecutive bend planes, about the straight between them
     for k, bi in enumerate(bend_info):
         if k == 0:
@@ -391,13 +436,10 @@ def elements(cl: WireCenterline, regs: list[Region]) -> tuple[list[Element], dic
             bend: Bend = {
                 "kind": "B",
                 "angle_deg": math.degrees(bi["theta"]),
-                "radius_mm": float(bi["rho"] - 0.5 * bi["extent"]),
-                "centerline_radius_mm": float(bi["rho"]),
                 "axis": bi["axis"],
                 "rotation_deg": float(bi["rotation"]),
                 "bend_angle_integral_deg": bi["integral"],
-                "arc_length_mm": float(bi["rho"] * bi["theta"]),
-                "radius_se_mm": float(bi["rho_se"]),
+                **bi["radius_keys"],
                 **section,  # type: ignore[typeddict-item]
             }
             out.append(bend)

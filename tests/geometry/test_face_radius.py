@@ -1,0 +1,103 @@
+"""A bend's inner radius read off its seen faces (geometry.face_radius), on a bend swept by the
+synthetic generator (geometry.sweep with geometry.deformed_wire: a thinned, keystoned section),
+its surface sampled with noise; the fit starts from a fillet center and radius 0.3 mm off, as a
+centerline placed from one face leaves them. Truth: the design's inner radius (the centerline
+radius minus half the straights' extent) and the generator's faces."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import trimesh
+
+from geometry.deformed_wire import BendSection, Deformation
+from geometry.face_radius import FaceRadius, bend_frame, combined, face_radius
+from geometry.sweep import centerline, sweep_mesh
+from tests.geometry.geomkit import WIRE_MM
+
+R_MM, ANGLE_DEG, EXTENT_FACTOR = 3.0, 30.0, 0.99
+BEND = [
+    {"kind": "S", "length_mm": 20.0},
+    {"kind": "B", "angle_deg": ANGLE_DEG, "radius_mm": R_MM, "axis": "w", "rotation_deg": 0.0},
+    {"kind": "S", "length_mm": 20.0},
+]
+EXTENT = WIRE_MM["width_mm"]  # a w bend: the width lies in its plane
+HALF_THINNING = 0.5 * (1.0 - EXTENT_FACTOR) * EXTENT
+
+
+def _surface(seed: int = 0) -> tuple[np.ndarray, dict]:
+    """Noisy surface samples (n, 3) mm of the bent wire and its bend record."""
+    deformation = Deformation((BendSection(0.03, 1.0, EXTENT_FACTOR),))
+    mesh = sweep_mesh(BEND, WIRE_MM, step_mm=0.1, section_map=deformation)
+    pts, _ = trimesh.sample.sample_surface(mesh, 200_000, seed=seed)
+    rng = np.random.default_rng(seed)
+    return pts + rng.normal(0.0, 0.01, pts.shape), centerline(BEND, WIRE_MM).bends[0]
+
+
+def _read(points: np.ndarray, bend: dict) -> FaceRadius | None:
+    """face_radius from a fillet 0.3 mm too large, its center moved to match (case 2's kind of
+    error), the legs' directions right."""
+    d, b = np.asarray(bend["d"]), np.asarray(bend["b"])
+    t1 = np.cross(d, b)  # the first leg's direction
+    half = math.radians(0.5 * ANGLE_DEG)
+    bisector = math.cos(half) * d - math.sin(half) * t1  # from the legs' corner to the center
+    rho = float(bend["rho_mm"]) + 0.3
+    center = np.asarray(bend["center_mm"]) + 0.3 / math.cos(half) * bisector
+    t_in = center - rho * d
+    frame = bend_frame(center, t1, t_in)
+    across = 0.5 * WIRE_MM["height_mm"]
+    return face_radius(points, center, frame, math.radians(ANGLE_DEG), rho, EXTENT, across, 0.8)
+
+
+def _side(points: np.ndarray, bend: dict, outer: bool) -> np.ndarray:
+    """The points of one half of the wire: outside or inside the bend's centerline radius."""
+    rel = points - np.asarray(bend["center_mm"])
+    b = np.asarray(bend["b"])
+    r = np.linalg.norm(rel - np.outer(rel @ b, b), axis=1)
+    return points[(r > bend["rho_mm"]) == outer]
+
+
+@pytest.fixture(scope="module")
+def surface():
+    return _surface()
+
+
+@pytest.mark.parametrize("outer", [True, False])
+def test_one_face_reads_the_radius_with_its_half_thinning(surface, outer):
+    """One face of the pair seen: the radius within 0.01 mm of the design's, off by the half
+    thinning (0.024 mm here) toward a smaller radius from the outer face, a larger from the
+    inner; the fit's own standard error below 0.05 mm."""
+    points, bend = surface
+    read = _read(_side(points, bend, outer), bend)
+    assert read is not None and read.faces == ("outer" if outer else "inner")
+    expected = R_MM + (-HALF_THINNING if outer else HALF_THINNING)
+    assert abs(read.radius_mm - expected) < 0.01, (read, expected)
+    assert read.se_mm < 0.05
+
+
+def test_both_faces_cancel_the_thinning(surface):
+    points, bend = surface
+    read = _read(points, bend)
+    assert read is not None and read.faces == "both"
+    assert abs(read.radius_mm - R_MM) < 0.01, read
+
+
+def test_no_face_seen_reads_nothing(surface):
+    """Only the straights: no face of the arc to read."""
+    points, bend = surface
+    rel = points - np.asarray(bend["center_mm"])
+    far = np.linalg.norm(rel, axis=1) > bend["rho_mm"] + EXTENT + 3.0
+    assert _read(points[far], bend) is None
+
+
+def test_combined_weighs_the_two_readings_by_their_errors():
+    """A fillet 0.8 mm off with its standard error 0.26 mm (a bend whose stations were dropped)
+    is pulled to within 0.1 mm of a face reading with 0.05 mm; a well pinned fillet stays."""
+    face = FaceRadius(3.0, 0.05, "inner", 200)
+    radius, se, source = combined(3.8, 0.26, face)
+    assert abs(radius - 3.0) < 0.1 and se < 0.052 and source == "centerline+face"
+    radius, _, _ = combined(3.01, 0.005, face)
+    assert abs(radius - 3.01) < 0.005
+    assert combined(3.8, 0.26, None) == (3.8, 0.26, "centerline")
