@@ -300,26 +300,7 @@ def _bend(
         t_in=t_in,
         t_out=t_out,
         center=center,
-        plane=(origin, ey, p2, u2),
     )
-
-
-def _retangent(bi: dict[str, Any], rho_mm: float) -> None:
-    """Move bend bi's fillet (its center, tangent points, exit curvature direction) to the one
-    of centerline radius rho_mm tangent to the same two lines (:func:`fillet_fit`'s
-    parameterization); in place. A U bend (legs antiparallel) keeps its own."""
-    origin, ey, p2, u2 = bi["plane"]
-    d1 = bi["d1"]
-    n2 = np.array([-u2[1], u2[0]])
-    if abs(n2[0]) < 1e-3:
-        return
-    s1 = (rho_mm * (1.0 - n2[1]) + float(n2 @ p2)) / n2[0]
-    c2 = np.array([s1, rho_mm]) - rho_mm * n2
-    bi["center"] = origin + s1 * d1 + rho_mm * ey
-    bi["t_in"] = origin + s1 * d1
-    bi["t_out"] = origin + c2[0] * d1 + c2[1] * ey
-    bi["n_out"] = (bi["center"] - bi["t_out"]) / np.linalg.norm(bi["center"] - bi["t_out"])
-    bi["rho"] = rho_mm
 
 
 def _refit_lines(
@@ -359,16 +340,16 @@ def _second_round(
 ) -> dict[str, Any]:
     """Bend r's fillet again between the refitted lines l1 and l2, on the samples from its
     first round's (first) tangent points +- FILLET_SIDE_MM; its radius off its faces too
-    (points, :func:`geometry.face_radius.radius_keys`), and its tangent points by that radius."""
+    (points, :func:`geometry.face_radius.radius_keys`)."""
     s = cl.arc_mm
     a0 = _nearest_arc(cl, first["t_in"]) - FILLET_SIDE_MM
     a1 = _nearest_arc(cl, first["t_out"]) + FILLET_SIDE_MM
     sel = np.flatnonzero((s >= a0) & (s <= a1))
     shifted = one_sided_in_plane(cl, a0 + FILLET_SIDE_MM, a1 - FILLET_SIDE_MM, first["axis"])
     bi = _bend(cl, r, l1, l2, sel, shifted)
+    # its radius off its faces too; the tangent points stay the fillet's (moved to the fillet of
+    # that radius, a loop scan's leg read 0.156 mm off where the fillet's read 0.104)
     bi["radius_keys"] = radius_keys(cl, bi, points)
-    if bi["radius_keys"]["radius_from"] != "centerline":
-        _retangent(bi, bi["radius_keys"]["centerline_radius_mm"])
     return bi
 
 
