@@ -143,18 +143,19 @@ def _orient(cl: WireCenterline, elems_fwd: list[Element]) -> bool:
     return tuple(b) < tuple(a)
 
 
-def _elements_of(cl: WireCenterline) -> tuple[list[Element], list[int]]:
+def _elements_of(cl: WireCenterline, points: np.ndarray) -> tuple[list[Element], list[int]]:
     """The design elements along the centerline's direction, the curvature's segmentation
     corrected by what the elements show (:func:`_merged`, up to MERGE_ROUNDS times), and per
-    straight (its line, in order) the measured sections its line was fitted on."""
+    straight (its line, in order) the measured sections its line was fitted on; points (n, 3)
+    mm: the surface samples, for the bends' radii off their faces."""
     regs = regions(cl)
-    elems, extras = extract_elements(cl, regs)
+    elems, extras = extract_elements(cl, regs, points)
     for _ in range(MERGE_ROUNDS):
         merged = _merged(regs, elems)
         if merged is None:
             break
         regs = merged
-        elems, extras = extract_elements(cl, regs)
+        elems, extras = extract_elements(cl, regs, points)
     return elems, [int(np.sum(cl.valid[ln.i0 : ln.i1 + 1])) for ln in extras["lines"]]
 
 
@@ -237,10 +238,10 @@ def analyze_points(
     with timed(stages, "checks"):
         _plausible(cl, name, pts)
     with timed(stages, "elements"):
-        elems, line_sections = _elements_of(cl)
+        elems, line_sections = _elements_of(cl, pts)
         if _orient(cl, elems) != reverse:
             cl = cl.reversed()
-            elems, line_sections = _elements_of(cl)
+            elems, line_sections = _elements_of(cl, pts)
         _mirror_free(cl, elems)
         if contract:
             _lines_measured(line_sections, name)
