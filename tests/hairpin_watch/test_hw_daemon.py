@@ -415,23 +415,25 @@ def test_a_defect_is_an_internal_error_never_a_bad_scan(tmp_path):
 
 
 def test_a_scan_whose_bend_is_seen_too_little_for_its_radius_is_accepted_with_it_null(tmp_path):
-    """The demo's 5.00 x 2.00 part once rejected whole ("bend 2: 28 % of its section seen, 30 %
-    needed"; benchmarks/data/loop_rejects), rebuilt bit for bit from its record: accepted and its
-    angles used as any part's (the next program), the journal keeps that bend's radius and
-    section and its straights' length errors null, the log warns with the reason, and the shift
-    report (its SPC charts) takes the part."""
+    """A good 3-D part of a realistic loop once rejected whole ("bend 4: 28 % of its section
+    seen, 30 % needed"; benchmarks/data/loop_rejects), rebuilt bit for bit from its record:
+    accepted and its angles used as any part's (the next program), the journal keeps that bend's
+    radius and section and its straights' length errors null, the log warns with the reason, and
+    the shift report (its SPC charts) takes the part. (The demo's 5.00 x 2.00 part, this test's
+    first scan, reads its bend 2 whole since scanner spikes are dropped before the box passes.)"""
     from hairpin_watch.shift_report import write_report
     from plant_fmu.cell import bent_elements, scan_bytes
 
     rejects = Path(__file__).resolve().parents[2] / "benchmarks" / "data" / "loop_rejects"
-    name = "demo-5.00x2.00-paper-3x60_run-5_5"
+    name = "ctl3-loop-seed0-spatial-p_run-7_4"
     record = json.loads((rejects / f"{name}.truth.json").read_text())[0]
     design = rejects / f"{name}.design.json"
     results = [
         {"final_angle_deg": a, "final_radius_mm": r}
         for a, r in zip(record["final_angle_deg"], record["final_radius_mm"])
     ]
-    part = bent_elements(design_dict(design)["elements"], results, record["wire"])
+    designed = design_dict(design)["elements"]
+    part = bent_elements(designed, results, record["wire"])
     cell = make_cell(tmp_path, design)
     scan = cell / "inbox" / "part.stl"
     seed = int(record["scan_seed"])
@@ -440,13 +442,14 @@ def test_a_scan_whose_bend_is_seen_too_little_for_its_radius_is_accepted_with_it
         out = d.process_file(scan)
     assert (out.status, out.program_run) == ("accepted", 1)
     features = json.loads(journal_rows(cell)[0]["features"])
-    assert [r is None for r in features["radius_mm"]] == [False, True, False]
-    assert features["section"][1]["inner_width_mm"] is None
+    assert [r is None for r in features["radius_mm"]] == [False, False, False, True]
+    assert features["section"][3]["inner_width_mm"] is None
     assert features["section"][0]["inner_width_mm"] is not None
-    assert [v is None for v in features["verdict"]["length_error_mm"]] == [False, True, True, False]
-    true_deviation_deg = sym(record["final_angle_deg"]) - 60.0  # a symmetric part: mirror means
+    assert [v is None for v in features["verdict"]["length_error_mm"]] == [False] * 3 + [True] * 2
+    reference_deg = [e["angle_deg"] for e in designed if e["kind"] == "B"]
+    true_deviation_deg = np.asarray(record["final_angle_deg"]) - reference_deg
     np.testing.assert_allclose(features["deviation_deg"], true_deviation_deg, atol=0.05)
-    reason = "bend 2: 28 % of its section seen, 30 % needed for its radius, its section and the"
+    reason = "bend 4: 28 % of its section seen, 30 % needed for its radius, its section and the"
     (line,) = [s for s in (cell / "hairpin-watch.log").read_text().splitlines() if "accepted" in s]
     assert "WARN" in line and f"not measured: {reason}" in line
     assert "part.stl" in write_report(cell, tmp_path / "report.html").read_text(encoding="utf-8")

@@ -250,16 +250,15 @@ def _reads_its_design(tmp_path, design, nominal, wire, angles, radii, seed) -> N
             assert abs(m["length_mm"] - d["length_mm"]) < 0.15, (m, d)
 
 
-#: good loop and demo scans the coverage contract rejected whole for one bend seen too little
-#: for its radius (benchmarks/data/loop_rejects: the design, the virtual cell's truth record and
-#: the daemon's reason): a 3-D part's bend 4 at 28 % twice, its bend 2 at 25 %, the demo's
-#: 5.00 x 2.00 paper part's bend 2 at 28 %
+#: good loop scans the coverage contract rejected whole for one bend seen too little for its
+#: radius (benchmarks/data/loop_rejects: the design, the virtual cell's truth record and the
+#: daemon's reason) and still seen so: a 3-D part's bend 4 at 28 %, twice. (Two more, a 3-D
+#: part's bend 2 at 25 % and the demo's 5.00 x 2.00 paper part's bend 2 at 28 %, read whole since
+#: the spikes are dropped before the box passes: the sweep over the records says so.)
 REJECTS = Path(__file__).resolve().parents[2] / "benchmarks" / "data" / "loop_rejects"
 RADIUS_REJECTS = [
     "ctl3-loop-seed0-dewma-identify-spatial-p_run-7_4",
     "ctl3-loop-seed0-spatial-p_run-7_4",
-    "ctl3-loop-seed10-spatial-p_run-6_2",
-    "demo-5.00x2.00-paper-3x60_run-5_5",
 ]
 
 
