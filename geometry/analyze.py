@@ -24,8 +24,10 @@ MIN_RADIUS_COVERAGE (30 %) of its section seen (the median over its arc's statio
 they are None, and so are the lengths of its two straights (they end at its tangent points),
 each named in the element's ``unmeasured`` list
 (``{"quantity": key, "reason": "bend 2: 28 % of its section seen, 30 % needed for its radius,
-its section and the lengths of its straights"}``). A scan from one side (the face on the table
-never seen) needs the nominal wire for the dimension it never shows whole.
+its section and the lengths of its straights"}``); a bend seen enough whose radius no reading
+pins (its fillet's standard error infinite, no face read) has its radius and those lengths None
+the same way (its section stays). A scan from one side (the face on the table never seen)
+needs the nominal wire for the dimension it never shows whole.
 
 Direction: a scan does not say which end is first. The traversal starts at the end of the
 longer end leg (ties within 0.5 mm: at the end point with the smaller x, then y, then z);
@@ -276,6 +278,13 @@ MIN_RADIUS_COVERAGE = MIN_SECTION_COVERAGE
 # every angle held 0.05 deg, within 0.028 deg, at any share seen down to 0 %: 785 bends, their
 # arcs thinned, 313 of them seen less than 30 %; benchmarks/coverage_contract.py)
 
+#: why a bend seen enough has no radius: its fillet's cost is flat in the radius (a 30 deg
+#: bend across the narrow side whose arc had no measured centerline sample fitted any centerline
+#: radius up to 4.0 mm equally, and read the inner 1.33 mm under the design's 3;
+#: benchmarks/geometry_sweep.py, spatial:4.50x2.36 seed 401) and neither of its faces showed
+#: enough of its flat to be read
+UNPINNED = "its fillet fits a range of radii equally and no face of its arc was read"
+
 #: a bend's figures its arc's sections give: the fillet's, then the section as bent
 RADIUS_KEYS = ("radius_mm", "centerline_radius_mm", "radius_se_mm", "arc_length_mm")
 
@@ -302,7 +311,9 @@ def _covered(elems: list[Element]) -> list[Element]:
     MIN_RADIUS_COVERAGE keeps its angle (its straights give it) and its radius and section
     (RADIUS_KEYS, SECTION_KEYS) are None, and so are the lengths of the elements beside it (they
     end at its fillet's tangent points): each named in its element's ``unmeasured`` list with
-    the reason and figure. A copy."""
+    the reason and figure. A bend seen enough whose radius no reading pins (radius_se_mm not
+    finite: its fillet fits a range of radii equally and no face was read) has its radius
+    (RADIUS_KEYS) and the lengths beside it None the same way; its section stays. A copy."""
     out = [cast(dict[str, Any], dict(e)) for e in elems]
     k = 0
     for i, e in enumerate(out):
@@ -312,11 +323,19 @@ def _covered(elems: list[Element]) -> list[Element]:
         seen = e.get("section_coverage", float("nan"))
         # the figure rounded down: 29.7 % is not "30 % seen, 30 % needed"
         figure = f"bend {k}: {math.floor(100 * seen)} % of its section seen"
-        if not seen < MIN_RADIUS_COVERAGE:  # (nan: no station in its arc, nothing to judge)
+        if seen < MIN_RADIUS_COVERAGE:  # (nan: no station in its arc, nothing to judge)
+            needed = f"{100 * MIN_RADIUS_COVERAGE:.0f} % needed"
+            reason = (
+                f"{figure}, {needed} for its radius, its section and the lengths of its straights"
+            )
+            _unmeasured(e, RADIUS_KEYS + SECTION_KEYS, reason)
+        elif e.get("radius_se_mm") is not None and not math.isfinite(e["radius_se_mm"]):
+            reason = (
+                f"bend {k}: {UNPINNED}: its radius and the lengths of its straights not measured"
+            )
+            _unmeasured(e, RADIUS_KEYS, reason)
+        else:
             continue
-        needed = f"{100 * MIN_RADIUS_COVERAGE:.0f} % needed"
-        reason = f"{figure}, {needed} for its radius, its section and the lengths of its straights"
-        _unmeasured(e, RADIUS_KEYS + SECTION_KEYS, reason)
         for j in (i - 1, i + 1):
             if 0 <= j < len(out) and out[j]["kind"] != "B":
                 _unmeasured(out[j], ("length_mm",), reason)  # it ends at the tangent point

@@ -6,6 +6,8 @@ Truth: geometry.truth.true_features of the design the scan was swept from (not t
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -169,3 +171,29 @@ def test_a_bend_seen_too_little_for_its_radius_keeps_its_angle_and_says_why_the_
     assert out[0]["length_mm"] is None and out[2]["length_mm"] is None
     assert out[2]["unmeasured"] == [{"quantity": "length_mm", "reason": reason}]
     assert out[3:] == elems[3:]  # at the line: measured
+
+
+def test_a_bend_seen_enough_whose_radius_nothing_pins_has_no_radius_nor_lengths_beside_it():
+    """A bend seen enough whose radius has an infinite standard error (its fillet flat in the
+    radius, no face read) keeps its angle and section; its radius and the lengths of its
+    straights are None, named with why; a finite one is measured."""
+    from geometry.analyze import RADIUS_KEYS, UNPINNED, _covered
+
+    bend = {"kind": "B", "angle_deg": 30.0, "radius_mm": 1.67, "axis": "w", "rotation_deg": 0.0}
+    bend |= {"centerline_radius_mm": 4.0, "arc_length_mm": 2.1, "inner_width_mm": 2.4}
+    bend |= {"section_coverage": 0.47, "radius_from": "centerline"}
+    elems = [
+        {"kind": "S", "length_mm": 10.0},
+        {**bend, "radius_se_mm": 0.01},
+        {"kind": "S", "length_mm": 20.0},
+        {**bend, "radius_se_mm": math.inf},
+        {"kind": "S", "length_mm": 30.0},
+    ]
+    out = _covered(elems)
+    reason = f"bend 2: {UNPINNED}: its radius and the lengths of its straights not measured"
+    assert out[:2] == elems[:2]
+    assert all(out[3][q] is None for q in RADIUS_KEYS)
+    assert out[3]["angle_deg"] == 30.0 and out[3]["inner_width_mm"] == 2.4
+    assert out[3]["unmeasured"] == [{"quantity": q, "reason": reason} for q in RADIUS_KEYS]
+    assert out[2]["length_mm"] is None and out[4]["length_mm"] is None
+    assert out[4]["unmeasured"] == [{"quantity": "length_mm", "reason": reason}]

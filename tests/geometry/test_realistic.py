@@ -143,3 +143,32 @@ def test_a_straight_seen_too_little_for_its_bends_angles_is_rejected_with_the_fi
     )
     a = analyze_mesh(cut(6.0), wire=wire)
     assert [b["angle_deg"] for b in a.bends] == pytest.approx([60.0] * 3, abs=0.05)
+
+
+def test_a_bend_whose_radius_no_reading_pins_is_not_measured_nor_its_straights(tmp_path):
+    """The 3-D part on the 4.50 x 2.36 wire, plant_fmu.scanning's realistic scan at seed 401:
+    bend 4 (30 deg, R 3, across the narrow side) has no measured centerline sample on its arc,
+    so its fillet fits a range of radii equally (it read 1.33 mm off with an infinite
+    standard error), and neither face shows enough of its flat to be read. Its radius
+    and the lengths of its two straights are None, named with that reason; its angle and every
+    other figure are measured."""
+    from plant_fmu import scanning
+
+    els = accuracy.CASES["spatial_4bend"][0]
+    wire = {"width_mm": 4.5, "height_mm": 2.36, "edge_radius_mm": 0.7, "coating_mm": 0.1}
+    result, _ = scanning.scan_result(els, wire, seed=401, name="realistic")
+    a = analyze_file(scanner.write_scan(result, tmp_path / "part.stl"), wire=wire)
+    got = a.elements  # the longer end leg (50 mm) first, as the design
+    assert [e["kind"] for e in got] == [e["kind"] for e in els]
+    unpinned = [i for i, e in enumerate(got) if e.get("unmeasured")]
+    assert unpinned == [6, 7, 8]  # bend 4 and the straights beside it
+    reason = {u["reason"] for i in unpinned for u in got[i]["unmeasured"]}
+    assert len(reason) == 1 and "its fillet fits a range of radii equally" in reason.pop()
+    assert got[7]["radius_mm"] is None and got[7]["radius_se_mm"] is None
+    assert got[7]["inner_width_mm"] is not None  # its section is still measured
+    for m, d in zip(got, els):
+        if d["kind"] == "B":
+            assert abs(m["angle_deg"] - d["angle_deg"]) < 0.05, (m, d)
+            assert m["radius_mm"] is None or abs(m["radius_mm"] - d["radius_mm"]) < 0.1, (m, d)
+        else:
+            assert m["length_mm"] is None or abs(m["length_mm"] - d["length_mm"]) < 0.15, (m, d)
