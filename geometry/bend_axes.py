@@ -127,6 +127,19 @@ def _straight_axis(
     return line + (QUARTER if 2 * odd.sum() > len(ids) else 0.0), float(votes)
 
 
+def continuous_angles(theta: np.ndarray, seen: np.ndarray) -> np.ndarray:
+    """The width axis's angle (n,) rad along a centerline from its samples' theta (n,) rad
+    (seen (n,) bool: the measured ones), continuous: the axes mod 90 deg unwrapped (a torsion
+    turns them smoothly) in the quarter most seen samples fit. A section has no sign, and a
+    near-square one fits a quarter turn off as well (see the module), so unwrapping theta mod
+    180 deg would read a station fitted a quarter off between two on the line as half a turn
+    of torsion over two samples; no section jumps by a quarter between stations."""
+    line = np.unwrap(4.0 * theta) / 4.0
+    votes = seen if seen.any() else np.ones(len(theta), dtype=bool)
+    odd = np.round((theta[votes] - line[votes]) / QUARTER).astype(int) % 2 == 1
+    return line + (QUARTER if 2 * int(odd.sum()) > len(odd) else 0.0)
+
+
 def _nearest_mod_pi(axis: np.ndarray, theta: np.ndarray) -> np.ndarray:
     """The axis angles (k,) rad, each shifted by whole half turns to lie nearest theta (k,)."""
     return axis + np.pi * np.round((theta - axis) / np.pi)

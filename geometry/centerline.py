@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
+from geometry.bend_axes import continuous_angles
 from geometry.curve import arc_length, derivatives, transport_frame
 from geometry.cuts import cut
 from geometry.errors import ScanError
@@ -107,7 +108,8 @@ class WireCenterline:
 
     points_mm (n, 3): section centers (ends rebuilt). arc_mm (n,). tangents (n, 3) unit.
     a_w, a_h (n, 3): width and height axes (a_h = t x a_w). e1, e2 (n, 3): rotation-minimizing
-    reference frame, theta_rad (n,) angle of a_w from e1 about t (unwrapped mod pi).
+    reference frame, theta_rad (n,) angle of the width axis from e1 about t (continuous, in
+    the quarter most sections fit: :func:`geometry.bend_axes.continuous_angles`).
     curvature (n, 3): curvature vectors 1/mm. valid (n,): a measured section (not rebuilt).
     rms_mm (n,): fit residual. width_mm, height_mm, edge_radius_mm: the straights' section as
     scanned; from_nominal: the dimensions a scan never showed whole, taken from the nominal
@@ -279,7 +281,7 @@ def _finish(p: SectionPass, box_ext: np.ndarray, off_fraction: float, name: str)
         a_h=np.cross(t, aw),
         e1=e1,
         e2=e2,
-        theta_rad=np.unwrap(2.0 * th) / 2.0,
+        theta_rad=continuous_angles(th, out_valid),
         curvature=k,
         valid=out_valid,
         rms_mm=np.where(out_valid, p.fit.rms[keep][j], np.nan),

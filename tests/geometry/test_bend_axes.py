@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from geometry.bend_axes import KEEP_DEG, quarter_turns, section_angles
+from geometry.bend_axes import KEEP_DEG, continuous_angles, quarter_turns, section_angles
 from geometry.curve import derivatives, transport_frame
 from geometry.keystone import frame_points, keystone_distance
 
@@ -133,3 +133,21 @@ def test_a_quarter_turned_frame_sees_the_same_keystone():
     assert np.array_equal(quarter_turns(theta0, theta0 + np.radians(95.0), shape),
                           quarter_turns(theta0, theta0 + np.radians(90.0), shape))  # fmt: skip
     assert np.array_equal(quarter_turns(theta0, theta0 + 0.3, shape), shape)
+
+
+@pytest.mark.parametrize("twist_deg", [0.0, 90.0, -180.0])
+def test_stations_fitted_a_quarter_off_do_not_twist_the_section(twist_deg):
+    """A section twisting by twist_deg over 12 mm (none for 0) in the middle of 60 mm, its
+    angle known mod 180 deg (a random half turn at each sample) and, at two consecutive
+    samples in a plain stretch and one in the ramp, fitted a quarter turn off (a near-square
+    section): the continuous angle follows the twist within the noise, no half turn added."""
+    rng = np.random.default_rng(3)
+    s = np.arange(0.0, 60.0, SPACING_MM)
+    true = np.radians(25.0 + twist_deg * np.clip((s - 24.0) / 12.0, 0.0, 1.0))
+    theta = true + np.radians(rng.normal(0.0, 1.0, len(s))) + np.pi * rng.integers(0, 2, len(s))
+    off = [int(10.0 / SPACING_MM), int(10.0 / SPACING_MM) + 1, int(30.0 / SPACING_MM)]
+    theta[off] += np.array([1.0, -1.0, 1.0]) * 0.5 * np.pi
+    got = continuous_angles(theta, np.ones(len(s), dtype=bool))
+    err = got - true
+    err -= np.pi * np.round(np.median(err) / np.pi)  # the section's sign is free
+    assert np.max(np.abs(np.degrees(err))) < 5.0

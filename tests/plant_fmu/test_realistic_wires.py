@@ -299,3 +299,27 @@ def test_a_loop_scan_once_rejected_for_a_bend_s_radius_reads_its_angles_and_null
     assert a.elements[i - 1]["length_mm"] is None and a.elements[i + 1]["length_mm"] is None
     others = [e for j, e in enumerate(a.elements) if abs(j - i) > 1]
     assert all(e.get("radius_mm", e.get("length_mm")) is not None for e in others)
+
+
+#: the demo's good 3.20 x 2.80 paper part once read S-B-S-B-S-B-S-T-S (benchmarks/data/
+#: loop_rejects): in its last leg two consecutive stations of the final pass fitted the
+#: near-square section a quarter turn off each way, and the angles unwrapped mod 180 deg read
+#: that as a half turn of torsion over 3.5 mm (see geometry.bend_axes.continuous_angles)
+QUARTER_REJECTS = ["demo-3.20x2.80-paper-3x60_run-3_4"]
+
+
+@pytest.mark.parametrize("name", QUARTER_REJECTS)
+def test_a_near_square_scan_once_read_with_a_false_torsion_reads_its_design(tmp_path, name):
+    """The scan rebuilt bit for bit from its record, analyzed with the design's wire as the
+    daemon does: the design's elements and axes, bends within 0.05 deg, straights 0.15 mm."""
+    design = json.loads((REJECTS / f"{name}.design.json").read_text())
+    record = json.loads((REJECTS / f"{name}.truth.json").read_text())[0]
+    _reads_its_design(
+        tmp_path,
+        design["elements"],
+        design["wire"],
+        record["wire"],
+        record["final_angle_deg"],
+        record["final_radius_mm"],
+        int(record["scan_seed"]),
+    )
