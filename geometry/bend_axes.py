@@ -127,17 +127,24 @@ def _straight_axis(
     return line + (QUARTER if 2 * odd.sum() > len(ids) else 0.0), float(votes)
 
 
-def continuous_angles(theta: np.ndarray, seen: np.ndarray) -> np.ndarray:
-    """The width axis's angle (n,) rad along a centerline from its samples' theta (n,) rad
-    (seen (n,) bool: the measured ones), continuous: the axes mod 90 deg unwrapped (a torsion
-    turns them smoothly) in the quarter most seen samples fit. A section has no sign, and a
-    near-square one fits a quarter turn off as well (see the module), so unwrapping theta mod
-    180 deg would read a station fitted a quarter off between two on the line as half a turn
-    of torsion over two samples; no section jumps by a quarter between stations."""
-    line = np.unwrap(4.0 * theta) / 4.0
-    votes = seen if seen.any() else np.ones(len(theta), dtype=bool)
-    odd = np.round((theta[votes] - line[votes]) / QUARTER).astype(int) % 2 == 1
-    return line + (QUARTER if 2 * int(odd.sum()) > len(odd) else 0.0)
+#: a step of the width axis between two consecutive samples this near a quarter turn is the
+#: section's quarter ambiguity, not a twist, deg
+QUARTER_STEP_DEG = 15.0
+
+
+def continuous_angles(theta: np.ndarray) -> np.ndarray:
+    """The width axis's angle (n,) rad along a centerline from its samples' theta (n,) rad,
+    continuous: unwrapped mod 180 deg (an axis has no sign), a quarter turn taken out of each
+    step between consecutive samples within QUARTER_STEP_DEG of one. A near-square section fits a
+    quarter turn off as well (see the module), and two such steps (a station fitted a quarter
+    off between two on the line) would read as half a turn of torsion over two samples; a
+    quarter step mod 180 deg has no sign either way, and no torsion turns a section so far
+    between two samples. Other steps (a torsion ramping, or across a gap of unmeasured
+    samples) stay."""
+    line = np.unwrap(2.0 * theta) / 2.0
+    step = np.diff(line)
+    quarter = np.abs(np.abs(step) - QUARTER) < np.radians(QUARTER_STEP_DEG)
+    return line - np.r_[0.0, np.cumsum(np.where(quarter, QUARTER * np.sign(step), 0.0))]
 
 
 def _nearest_mod_pi(axis: np.ndarray, theta: np.ndarray) -> np.ndarray:

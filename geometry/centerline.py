@@ -108,8 +108,8 @@ class WireCenterline:
 
     points_mm (n, 3): section centers (ends rebuilt). arc_mm (n,). tangents (n, 3) unit.
     a_w, a_h (n, 3): width and height axes (a_h = t x a_w). e1, e2 (n, 3): rotation-minimizing
-    reference frame, theta_rad (n,) angle of the width axis from e1 about t (continuous, in
-    the quarter most sections fit: :func:`geometry.bend_axes.continuous_angles`).
+    reference frame, theta_rad (n,) angle of the width axis from e1 about t (unwrapped mod pi,
+    quarter steps taken out: :func:`geometry.bend_axes.continuous_angles`).
     curvature (n, 3): curvature vectors 1/mm. valid (n,): a measured section (not rebuilt).
     rms_mm (n,): fit residual. width_mm, height_mm, edge_radius_mm: the straights' section as
     scanned; from_nominal: the dimensions a scan never showed whole, taken from the nominal
@@ -281,7 +281,7 @@ def _finish(p: SectionPass, box_ext: np.ndarray, off_fraction: float, name: str)
         a_h=np.cross(t, aw),
         e1=e1,
         e2=e2,
-        theta_rad=continuous_angles(th, out_valid),
+        theta_rad=continuous_angles(th),
         curvature=k,
         valid=out_valid,
         rms_mm=np.where(out_valid, p.fit.rms[keep][j], np.nan),

@@ -147,7 +147,7 @@ def test_stations_fitted_a_quarter_off_do_not_twist_the_section(twist_deg):
     theta = true + np.radians(rng.normal(0.0, 1.0, len(s))) + np.pi * rng.integers(0, 2, len(s))
     off = [int(10.0 / SPACING_MM), int(10.0 / SPACING_MM) + 1, int(30.0 / SPACING_MM)]
     theta[off] += np.array([1.0, -1.0, 1.0]) * 0.5 * np.pi
-    got = continuous_angles(theta, np.ones(len(s), dtype=bool))
+    got = continuous_angles(theta)
     err = got - true
     err -= np.pi * np.round(np.median(err) / np.pi)  # the section's sign is free
     assert np.max(np.abs(np.degrees(err))) < 5.0
