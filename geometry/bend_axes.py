@@ -127,6 +127,26 @@ def _straight_axis(
     return line + (QUARTER if 2 * odd.sum() > len(ids) else 0.0), float(votes)
 
 
+#: a step of the width axis between two consecutive samples this near a quarter turn is the
+#: section's quarter ambiguity, not a twist, deg
+QUARTER_STEP_DEG = 15.0
+
+
+def continuous_angles(theta: np.ndarray) -> np.ndarray:
+    """The width axis's angle (n,) rad along a centerline from its samples' theta (n,) rad,
+    continuous: unwrapped mod 180 deg (an axis has no sign), a quarter turn taken out of each
+    step between consecutive samples within QUARTER_STEP_DEG of one. A near-square section fits a
+    quarter turn off as well (see the module), and two such steps (a station fitted a quarter
+    off between two on the line) would read as half a turn of torsion over two samples; a
+    quarter step mod 180 deg has no sign either way, and no torsion turns a section so far
+    between two samples. Other steps (a torsion ramping, or across a gap of unmeasured
+    samples) stay."""
+    line = np.unwrap(2.0 * theta) / 2.0
+    step = np.diff(line)
+    quarter = np.abs(np.abs(step) - QUARTER) < np.radians(QUARTER_STEP_DEG)
+    return line - np.r_[0.0, np.cumsum(np.where(quarter, QUARTER * np.sign(step), 0.0))]
+
+
 def _nearest_mod_pi(axis: np.ndarray, theta: np.ndarray) -> np.ndarray:
     """The axis angles (k,) rad, each shifted by whole half turns to lie nearest theta (k,)."""
     return axis + np.pi * np.round((theta - axis) / np.pi)
