@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from hairpin_watch.commands.signals import stop_on_signals
+
 HELP = "run the virtual bending cell (FMU machine + scanner simulation) on a cell folder"
 DESCRIPTION = """\
 The virtual cell behaves like the real one: it waits for params/next.json, bends the run's parts
@@ -127,8 +129,8 @@ def _add_line_options(p: argparse.ArgumentParser) -> None:
 
 
 def run(args) -> int:
+    stop = stop_on_signals()  # before the imports: a SIGTERM while starting is a stop (exit 0)
     import contextlib
-    import signal
     import sys
 
     from hairpin_watch.cellfolder import virtual_cell_setup
@@ -148,13 +150,6 @@ def run(args) -> int:
     world = load_world(args.world)
     names = [p["part_name"] for p in setup["parts"]]
     order = _order(args.sequence, names)
-    stop = {"flag": False}
-
-    def on_signal(signum, frame):  # finish the file in hand, then leave
-        stop["flag"] = True
-
-    signal.signal(signal.SIGTERM, on_signal)
-    signal.signal(signal.SIGINT, on_signal)
 
     def log(line: str) -> None:
         print(f"cell: {line}", flush=True)
@@ -178,7 +173,7 @@ def run(args) -> int:
                     part_scatter=args.scatter,
                     scanner_profile=scanner,
                     log=log,
-                    should_stop=lambda: stop["flag"],
+                    should_stop=stop.is_set,
                     program_path=part["program_path"],
                     program_source=source,
                 )
@@ -196,10 +191,10 @@ def run(args) -> int:
             with cells[0] as cell:
                 done = [cell.run(args.runs, timeout_s=args.timeout, linger_s=args.linger)]
         else:
-            with PartSequence(cells, order, log=log, should_stop=lambda: stop["flag"]) as seq:
+            with PartSequence(cells, order, log=log, should_stop=stop.is_set) as seq:
                 done = seq.run(args.runs, timeout_s=args.timeout, linger_s=args.linger)
     made = ", ".join(f"{n} {d}" for n, d in zip(names, done)) if len(names) > 1 else str(done[0])
-    log(f"made {made} run(s)" + (" (stopped)" if stop["flag"] else ""))
+    log(f"made {made} run(s)" + (" (stopped)" if stop.is_set() else ""))
     sys.stdout.flush()
     return 0
 

@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from hairpin_watch.commands.signals import stop_on_signals
+
 DESCRIPTION = """\
 Set up the OPC UA hand-off of bending programs to the machine (see the README, "OPC UA hand-off").
 A PKI folder holds one side's certificate (own/cert.der, own/key.pem) and the peers it trusts
@@ -169,24 +171,17 @@ def _check(args: argparse.Namespace) -> int:
 
 
 def _serve(args: argparse.Namespace) -> int:
-    import signal
-
+    stop = stop_on_signals()  # before the imports: a SIGTERM while starting is a stop (exit 0)
     from plant_fmu.opcua_server import MachineServer
 
-    stop = []
-    signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
     with MachineServer(args.url, args.pki_dir, args.users, store_path=args.store) as server:
         print(f"serving {server.url}", flush=True)
         seen = len(server.jobs())
-        try:
-            while not stop:
-                jobs = server.wait_jobs(seen + 1, 0.5)
-                for job in jobs[seen:]:
-                    print(
-                        f"job {job.seq}: {job.job_order_id} sha256 {job.sha256} {job.state}",
-                        flush=True,
-                    )
-                seen = len(jobs)
-        except KeyboardInterrupt:
-            pass
+        while not stop.is_set():
+            jobs = server.wait_jobs(seen + 1, 0.5)
+            for job in jobs[seen:]:
+                print(
+                    f"job {job.seq}: {job.job_order_id} sha256 {job.sha256} {job.state}", flush=True
+                )
+            seen = len(jobs)
     return 0

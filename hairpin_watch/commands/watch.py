@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import signal
-import threading
 from pathlib import Path
+
+from hairpin_watch.commands.signals import stop_on_signals
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -32,14 +32,3 @@ def run(args: argparse.Namespace) -> int:
     from hairpin_watch.service import serve
 
     return serve(args.cell_dir, once=args.once, stop=stop)
-
-
-def stop_on_signals() -> threading.Event:
-    """An event SIGTERM and SIGINT set from now on. Installed first thing: the imports and the
-    start of a daemon take a second or more, and a SIGTERM then (systemd stopping a service it
-    has just started, a test that is quick) had ended the process by the signal's default action
-    (exit -15) instead of the documented stop. :meth:`Daemon.run` sets the same event."""
-    stop = threading.Event()
-    for sig in (signal.SIGTERM, signal.SIGINT):
-        signal.signal(sig, lambda *_: stop.set())
-    return stop

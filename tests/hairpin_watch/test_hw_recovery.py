@@ -203,6 +203,27 @@ def test_a_sigterm_while_the_daemon_starts_is_a_clean_stop(tmp_path):
     assert (len(rows), archived, left) in ((0, [], ["t-0.stl"]), (1, ["t-0.stl"], []))
 
 
+def test_a_sigterm_while_the_virtual_cell_starts_is_a_clean_stop(tmp_path):
+    """The same for ``cell`` (a test or a demo stopping the virtual cell it has just started):
+    its handler had come after its imports, about 1 s after exec, numpy already loaded."""
+    cell = make_cell(tmp_path, parts_per_run=2)
+    out = tmp_path / "cell.txt"
+    with open(out, "wb") as log:
+        proc = subprocess.Popen(
+            [PY, "-m", "hairpin_watch", "cell", str(cell)], stdout=log, stderr=subprocess.STDOUT
+        )
+    try:
+        wait_for(lambda: catches(proc.pid, signal.SIGTERM), timeout_s=30, step_s=0.001)
+        numpy_loaded = "_multiarray_umath" in Path(f"/proc/{proc.pid}/maps").read_text()
+        proc.send_signal(signal.SIGTERM)
+        code = proc.wait(120)
+    finally:
+        proc.kill()
+    assert not numpy_loaded, "SIGTERM is caught only once the cell's modules are loaded"
+    assert code == 0, out.read_text()
+    assert out.read_text().rstrip().endswith("cell: made 0 run(s) (stopped)"), out.read_text()
+
+
 def _hw(*args, cell: Path) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
         [PY, "-m", "hairpin_watch", *args, str(cell)],
