@@ -1,6 +1,7 @@
 """What the ends of a bend add: 2-D rotary draw with die contact (CalculiX) vs the FMU's free length.
 
     nice -n 10 .venv/bin/python benchmarks/fe_draw.py [--workers 2] [--out DIR] [--stored]
+        [--only ID,...]
 
 Per point (reference wire, die radius, angle, bend axis) two independent solutions:
 
@@ -16,9 +17,11 @@ Per point (reference wire, die radius, angle, bend axis) two independent solutio
 Per die the line of springback in the angle through its draws gives the arc's share per degree
 (against the 3-D pure bend's, models/fe/data/fe_vs_fmu.csv, and the FMU's) and the ends as its
 intercept, as a free length. At the reference point (R 4 mm, height direction, 30 deg) the
-CHECKS change one thing each: mesh, guide, penalty, a fixed die. The draws run through
-models.executor, one stored result per sample in --out (a restart skips what is done). Prints the
-table and a summary, writes models/fe/data/fe_draw.csv and benchmarks/fe_draw.png.
+CHECKS change one thing each: mesh, guide, penalty, a fixed die, friction on it; at 60 deg a
+longer clamp. The draws run through models.executor, one stored result per sample in --out (a
+restart skips what is done; ``--only ID,...`` draws those samples alone and prints what is stored,
+writing neither file). Prints the table and a summary, writes models/fe/data/fe_draw.csv and
+benchmarks/fe_draw.png.
 """
 
 from __future__ import annotations
@@ -46,17 +49,20 @@ CONVERGED_PCT = 3.0
 DIES = {("h", 4.0): (30.0, 60.0, 90.0), ("h", 8.0): (20.0, 30.0, 60.0)}
 #: at a quarter of STEP_DEG too (60 deg at R 4 stops with cutbacks there at 70 % of the load)
 REFINE = (("h", 4.0, 30.0), ("h", 8.0, 30.0))
-#: at the reference point (h R 4, 30 deg, STEP_DEG / 2) one change at a time: the mesh along the
-#: wire, the tail guided by the wiper and the pressure die only (no roller), the penalty, a
-#: fixed die (the wrapped arc slides round it)
+#: at h R 4 (STEP_DEG / 2) one change at a time, as (angle, change), against the same angle's
+#: draw: the mesh along the wire, the tail guided by the wiper and the pressure die only (no
+#: roller), the penalty, a fixed die (the wrapped arc slides round it) and Coulomb friction 0.1
+#: on it; at 60 deg the clamp's jaws 10 mm long instead of 3
 CHECKS = {
-    "fixed-die": {"die_turns": False},
-    "m0.3": {"element_mm": 0.3},
-    "m0.9": {"element_mm": 0.9},
-    "guide": {"roller_mm": None},
-    "guide-gap0": {"roller_mm": None, "gap_mm": 0.0},
-    "p0.03": {"penalty_per_e": 0.03},
-    "p0.3": {"penalty_per_e": 0.3},
+    "fixed-die": (30.0, {"die_turns": False}),
+    "fixed-die-f0.1": (30.0, {"die_turns": False, "die_friction": 0.1}),
+    "m0.3": (30.0, {"element_mm": 0.3}),
+    "m0.9": (30.0, {"element_mm": 0.9}),
+    "guide": (30.0, {"roller_mm": None}),
+    "guide-gap0": (30.0, {"roller_mm": None, "gap_mm": 0.0}),
+    "p0.03": (30.0, {"penalty_per_e": 0.03}),
+    "p0.3": (30.0, {"penalty_per_e": 0.3}),
+    "clamp10": (60.0, {"clamp_mm": 10.0}),
 }
 
 
@@ -72,8 +78,9 @@ def samples() -> list[dict]:
         ]
 
     out = [s for (axis, r), angles in DIES.items() for t in angles[:-1] for s in pair(axis, r, t)]
-    for name, change in CHECKS.items():
-        out.append(_sample(f"h-R4-30-{name}", "h", 4.0, 30.0, max_step_deg=STEP_DEG / 2, **change))
+    for name, (angle, change) in CHECKS.items():
+        sid = f"h-R4-{angle:g}-{name}"
+        out.append(_sample(sid, "h", 4.0, angle, max_step_deg=STEP_DEG / 2, **change))
     return out + [s for (axis, r), angles in DIES.items() for s in pair(axis, r, angles[-1])]
 
 
@@ -270,8 +277,9 @@ def report(rows: list[dict]) -> None:
             f"{e['pure_slope']:.4f}, FMU {e['fmu_slope']:.4f}): the ends as a free length "
             f"{e['ends_mm']:.2f} mm on the draw's arc, {e['ends_fmu_mm']:.2f} mm on the FMU's"
         )
-    base = next((r for r in rows if r["id"] == f"h-R4-30-i{STEP_DEG / 2:g}"), None)
+    by_id = {r["id"]: r for r in rows}
     for r in rows:
+        base = by_id.get(f"h-R4-{r['bend_deg']:g}-i{STEP_DEG / 2:g}")
         if r["increment"] is None and base is not None:
             d = 100 * (r["draw_springback_deg"] / base["draw_springback_deg"] - 1)
             print(
@@ -331,11 +339,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--stored", action="store_true", help="no draws: table and plot of what --out holds"
     )
+    ap.add_argument("--only", default="", metavar="ID,...", help="draw only these samples")
     args = ap.parse_args(argv)
+    only = {sid for sid in args.only.split(",") if sid}
+    unknown = only - {s["id"] for s in samples() + refinements()}
+    if unknown:
+        ap.error(f"--only: no sample {', '.join(sorted(unknown))}")
     points, draws = [], {}
     for sel, out in ((samples(), Path(args.out)), (refinements(), Path(args.out + "-refine"))):
-        if not args.stored:  # a draw that stops with cutbacks stops again: no retry
-            rep = run_doe(DrawTask(), sel, out, workers=args.workers, desc="FE draw", retries=0)
+        todo = [s for s in sel if s["id"] in only] if only else sel
+        if not args.stored and todo:  # a draw that stops with cutbacks stops again: no retry
+            rep = run_doe(DrawTask(), todo, out, workers=args.workers, desc="FE draw", retries=0)
             print(rep.summary())
             for sid, err in rep.failed.items():
                 print(f"  FAILED {sid}: {err}")
@@ -345,6 +359,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{len(draws)} of {len(points)} draws stored; none for {', '.join(missing) or '-'}")
     rows = table(points, draws, pure_arcs(points), fmu_springbacks(points))
     report(rows)
+    if only:  # a subset's table would replace the whole one
+        print(f"--only: {DATA / 'fe_draw.csv'} and benchmarks/fe_draw.png left as they are")
+        return 0
     write_csv(DATA / "fe_draw.csv", rows)
     plot(rows, REPO / "benchmarks" / "fe_draw.png")
     print(f"wrote {DATA / 'fe_draw.csv'} and benchmarks/fe_draw.png")
