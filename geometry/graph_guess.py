@@ -38,7 +38,7 @@ def initial_guess(
     db = dijkstra(g, directed=False, indices=b)
     length = da[b]
     ok = np.isfinite(da) & np.isfinite(db)
-    s = np.maximum(0.5 * (da + (length - db))[ok], 0.0)
+    s = np.maximum(0.5 * (da[ok] + (length - db[ok])), 0.0)  # (no inf - inf off the graph)
     c = cent[ok]
     k = np.floor(s / bin_mm).astype(int)
     n = k.max() + 1

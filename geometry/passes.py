@@ -37,13 +37,12 @@ from geometry.keystone import (
 )
 from geometry.leg_ends import leg_end, trimmed_ends
 from geometry.section import (
-    box_poses,
     fit_ideal_section,
     fit_poses_from_boxes,
     to_section_frame,
     toward_unseen,
 )
-from geometry.spikes import spike_points
+from geometry.spikes import spike_free_boxes
 
 Section = tuple[float, float, float]
 
@@ -160,9 +159,8 @@ def _box_section(ext: np.ndarray, cnt: np.ndarray, name: str) -> tuple[np.ndarra
 def _boxes(c: Cuts) -> tuple[Cuts, tuple[np.ndarray, ...]]:
     """The cuts without the spikes that hold their boxes' sides (:mod:`geometry.spikes`) and
     their boxes (:func:`geometry.section.box_poses`)."""
-    spiked = spike_points(c.uv, c.sec, c.n_sec)
-    c = replace(c, uv=c.uv[~spiked], sec=c.sec[~spiked], index=c.index[~spiked])
-    return c, box_poses(c.uv, c.sec, c.n_sec)
+    keep, boxes = spike_free_boxes(c.uv, c.sec, c.n_sec)
+    return replace(c, uv=c.uv[keep], sec=c.sec[keep], index=c.index[keep]), boxes
 
 
 def box_pass(c: Cuts, carry: Carry, name: str) -> Carry:

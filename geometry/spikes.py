@@ -35,15 +35,38 @@ REACH_MM = 2.2
 TURN_DEG = 4.0
 
 
-def spike_points(uv: np.ndarray, sec: np.ndarray, n_sec: int) -> np.ndarray:
+def spike_free_boxes(
+    uv: np.ndarray, sec: np.ndarray, n_sec: int
+) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
+    """The points that are no spikes (m,) bool (:func:`spike_points`) and the boxes of the cuts
+    without the spikes (:func:`geometry.section.box_poses` of ``uv[keep]``): the boxes of the
+    cuts that held no spike are the ones the search for spikes started from (a cut's box is its
+    points' alone), so only the cuts that lost points are boxed again."""
+    boxes = box_poses(uv, sec, n_sec)
+    keep = ~spike_points(uv, sec, n_sec, boxes[1])
+    changed = np.zeros(n_sec, bool)
+    changed[sec[~keep]] = True
+    if changed.any():
+        again = keep & changed[sec]
+        redone = box_poses(uv[again], sec[again], n_sec)
+        for whole, part in zip(boxes, redone):
+            whole[changed] = part[changed]
+    return keep, boxes
+
+
+def spike_points(
+    uv: np.ndarray, sec: np.ndarray, n_sec: int, theta: np.ndarray | None = None
+) -> np.ndarray:
     """(m,) bool: the points of the cuts (uv (m, 2) mm in cut sec (m,) of n_sec, in order along
     the wire) that stand out of a face beyond a side of their cut's box
     (:func:`geometry.section.box_poses`) as a spike does. Looked for along the box's axes and,
     where they turn from its neighbours' by more than TURN_DEG, along theirs too: a spike turns
     its cut's smallest box (by 15 deg for an L seen from above), and across a side turned so
     far from its face the face's points show no WIDE_MM. The sides that hold no spike by their
-    outermost band (most of them) are told so for all cuts at once."""
-    theta = box_poses(uv, sec, n_sec)[1]
+    outermost band (most of them) are told so for all cuts at once. theta (n_sec,) rad: the
+    boxes' angles when known (:func:`geometry.section.box_poses` of these points)."""
+    if theta is None:
+        theta = box_poses(uv, sec, n_sec)[1]
     along = _neighbours_axes(theta)
     turned = np.abs((theta - along + np.pi / 4) % (np.pi / 2) - np.pi / 4) > np.radians(TURN_DEG)
     out = np.zeros(len(uv), bool)
@@ -58,7 +81,7 @@ def spike_points(uv: np.ndarray, sec: np.ndarray, n_sec: int) -> np.ndarray:
         perimeter = 2.0 * (_ptp(a, bounds) + _ptp(b, bounds))
         gap = np.maximum(GAP_MM, 3.0 * perimeter / np.maximum(count, 1))
         for outward, lateral in ((a, b), (-a, b), (b, a), (-b, a)):
-            for s in np.flatnonzero(cuts & ~_resting(outward, lateral, ss, gap)):
+            for s in np.flatnonzero(cuts & ~_resting(outward, lateral, ss, gap, bounds)):
                 lo, hi = bounds[s], bounds[s + 1]
                 out[order[lo:hi]] |= _protrusion(outward[lo:hi], lateral[lo:hi], float(gap[s]))
     return out
@@ -76,23 +99,20 @@ def _neighbours_axes(theta: np.ndarray, half: int = 3) -> np.ndarray:
 def _ptp(x: np.ndarray, bounds: np.ndarray) -> np.ndarray:
     """The extent of x (m,) over each cut's run bounds[s]:bounds[s + 1] -> (n_sec,), 0 when
     empty."""
-    out = np.zeros(len(bounds) - 1)
-    full = np.flatnonzero(np.diff(bounds) > 0)
-    if len(full):
-        out[full] = np.maximum.reduceat(x, bounds[full]) - np.minimum.reduceat(x, bounds[full])
-    return out
+    return _per_cut(np.maximum, x, bounds, 0.0) - _per_cut(np.minimum, x, bounds, 0.0)
 
 
-def _resting(x: np.ndarray, y: np.ndarray, ss: np.ndarray, gap: np.ndarray) -> np.ndarray:
+def _resting(
+    x: np.ndarray, y: np.ndarray, ss: np.ndarray, gap: np.ndarray, bounds: np.ndarray
+) -> np.ndarray:
     """(n_sec,) bool: the cuts (points x outward, y lateral (m,) mm, in cuts ss (m,) sorted,
-    gap (n_sec,) mm) whose side at their largest x holds no spike, as its outermost band (the
-    points within BAND_MM of it) shows: it spans WIDE_MM without a gap over gap (a face), or
-    it reaches within INSIDE_MM of an end of the cut's lateral extent (no spike's tip)."""
+    cut s the run bounds[s]:bounds[s + 1], gap (n_sec,) mm) whose side at their largest x holds
+    no spike, as its outermost band (the points within BAND_MM of it) shows: it spans WIDE_MM
+    without a gap over gap (a face), or it reaches within INSIDE_MM of an end of the cut's
+    lateral extent (no spike's tip)."""
     n_sec = len(gap)
-    top, lo, hi = np.full(n_sec, -np.inf), np.full(n_sec, np.inf), np.full(n_sec, -np.inf)
-    np.maximum.at(top, ss, x)
-    np.minimum.at(lo, ss, y)
-    np.maximum.at(hi, ss, y)
+    top = _per_cut(np.maximum, x, bounds, -np.inf)
+    lo, hi = _per_cut(np.minimum, y, bounds, np.inf), _per_cut(np.maximum, y, bounds, -np.inf)
     band = np.flatnonzero(x >= top[ss] - BAND_MM)
     g, yb = ss[band], y[band]
     o = np.lexsort((yb, g))
@@ -101,9 +121,18 @@ def _resting(x: np.ndarray, y: np.ndarray, ss: np.ndarray, gap: np.ndarray) -> n
     first = np.flatnonzero(np.r_[True, (g[1:] != g[:-1]) | (np.diff(yb) > gap[g[1:]])])
     length = np.maximum.reduceat(yb, first) - yb[first]
     out = np.zeros(n_sec, bool)
-    np.logical_or.at(out, g[first], length >= WIDE_MM)
-    edge = (yb < lo[g] + INSIDE_MM) | (yb > hi[g] - INSIDE_MM)
-    np.logical_or.at(out, g, edge)
+    out[g[first][length >= WIDE_MM]] = True
+    out[g[(yb < lo[g] + INSIDE_MM) | (yb > hi[g] - INSIDE_MM)]] = True
+    return out
+
+
+def _per_cut(ufunc: np.ufunc, x: np.ndarray, bounds: np.ndarray, empty: float) -> np.ndarray:
+    """``ufunc.reduce`` (np.maximum, np.minimum) of x (m,) over each cut's run bounds[s]:bounds[s
+    + 1] -> (n_sec,), ``empty`` for a cut without points."""
+    out = np.full(len(bounds) - 1, empty)
+    full = np.flatnonzero(np.diff(bounds) > 0)
+    if len(full):
+        out[full] = ufunc.reduceat(x, bounds[full])
     return out
 
 

@@ -8,8 +8,12 @@ import math
 
 import numpy as np
 
+from geometry import accuracy, artifacts, io
+from geometry.centerline import BOX_SLAB_MM
+from geometry.cuts import cut
+from geometry.graph_guess import initial_guess
 from geometry.section import box_poses
-from geometry.spikes import spike_points
+from geometry.spikes import BAND_MM, INSIDE_MM, WIDE_MM, _resting, spike_free_boxes, spike_points
 from geometry.wire import rounded_rectangle
 
 HW, HH, R = 2.35, 1.28, 0.8  # the coated paper wire's half sizes and edge radius, mm
@@ -78,3 +82,37 @@ def test_a_section_without_spikes_keeps_every_sample():
     whole = poly + rng.normal(0.0, 0.01, poly.shape)
     sec = np.zeros(len(whole), int)
     assert not spike_points(whole, sec, 1).any()
+
+
+def _resting_loop(x, y, ss, gap):
+    """What :func:`geometry.spikes._resting` says, one cut at a time (the straightforward form)."""
+    out = np.zeros(len(gap), bool)
+    for s in np.unique(ss):
+        xs, ys = x[ss == s], y[ss == s]
+        band = np.sort(ys[xs >= xs.max() - BAND_MM])
+        runs = np.split(band, np.flatnonzero(np.diff(band) > gap[s]) + 1)
+        wide = max(r[-1] - r[0] for r in runs) >= WIDE_MM
+        edge = (band < ys.min() + INSIDE_MM) | (band > ys.max() - INSIDE_MM)
+        out[s] = wide or bool(edge.any())
+    return out
+
+
+def test_the_batched_forms_equal_the_straightforward_ones_on_a_spiked_scan():
+    """On a scan of an independent generator (geometry.scanner: spikes thrown along the
+    normals, noise, holes), cleaned and cut as the first box pass cuts it: the spike-free boxes are the
+    boxes of the points that are no spikes, bit for bit (only the spiked cuts boxed again), and
+    the sides at rest are those a loop over the cuts finds."""
+    els, wire = accuracy.CASES["paper_3x60"]
+    scan = artifacts.make_scan(els, wire, artifacts.ARTIFACTS["spikes"], seed=2, point_cloud=True)
+    points = io.point_budget(io.keep_largest_component(scan.result.points))  # as analyzed
+    index = np.random.default_rng(12345).permutation(len(points))[:20_000]
+    c = cut(points, index, initial_guess(points), 2.0, 6.0, BOX_SLAB_MM, curved=False)
+    keep, boxes = spike_free_boxes(c.uv, c.sec, c.n_sec)
+    assert 0 < (~keep).sum() < 0.05 * len(keep)  # spikes found, the faces kept
+    assert np.array_equal(keep, ~spike_points(c.uv, c.sec, c.n_sec))
+    for got, want in zip(boxes, box_poses(c.uv[keep], c.sec[keep], c.n_sec)):
+        assert np.array_equal(got, want)
+    bounds = np.searchsorted(c.sec, np.arange(c.n_sec + 1))
+    gap = np.full(c.n_sec, 0.12)
+    for x, y in ((c.uv[:, 0], c.uv[:, 1]), (-c.uv[:, 1], c.uv[:, 0])):
+        assert np.array_equal(_resting(x, y, c.sec, gap, bounds), _resting_loop(x, y, c.sec, gap))
