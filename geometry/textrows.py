@@ -57,7 +57,9 @@ def pick(n: int, max_points: int, seed: int) -> np.ndarray | slice:
         return slice(None)
     rng = np.random.default_rng(seed)
     # enough draws that the distinct ones are about max_points, then exactly max_points of them
-    draws = np.unique(rng.integers(0, n, int(max_points * (1.0 + 1.2 * max_points / n)) + 16))
+    draws = np.sort(rng.integers(0, n, int(max_points * (1.0 + 1.2 * max_points / n)) + 16))
+    # the distinct ones (np.unique's hashing took 30 ms for these 110k draws, the sort 1 ms)
+    draws = draws[np.r_[True, draws[1:] != draws[:-1]]]
     if len(draws) > max_points:
         draws = draws[np.sort(rng.choice(len(draws), max_points, replace=False))]
     return draws

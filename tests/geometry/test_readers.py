@@ -218,3 +218,17 @@ def test_a_pcd_whose_types_miss_a_field_is_refused(tmp_path):
     )
     with pytest.raises(ScanError, match="TYPE and SIZE do not match"):
         io.load_scan(path)
+
+
+@pytest.mark.parametrize("n, max_points, seed", [(1_000_000, 100_000, 0), (100_001, 100_000, 5)])
+def test_the_subset_of_rows_is_the_distinct_draws(n, max_points, seed):
+    """A cloud's subset (textrows.pick: sorted, the repeats dropped) is what np.unique of the same
+    draws and the same choice among them give: sorted, distinct, max_points of them or fewer."""
+    from geometry.textrows import pick
+
+    rng = np.random.default_rng(seed)
+    draws = np.unique(rng.integers(0, n, int(max_points * (1.0 + 1.2 * max_points / n)) + 16))
+    if len(draws) > max_points:
+        draws = draws[np.sort(rng.choice(len(draws), max_points, replace=False))]
+    got = pick(n, max_points, seed)
+    assert np.array_equal(got, draws) and np.all(np.diff(got) > 0) and len(got) <= max_points
