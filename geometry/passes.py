@@ -99,7 +99,8 @@ class SectionPass:
     sections whose centers the course check dropped, coverage; flank_sums (n, 2, 5): per
     station the sums (1, y, y^2, |x|, |x| y) of the points on the flanks (row 0, y toward the
     curvature center in the height direction) and (1, x, x^2, |y|, |y| x) on the flats (row 1,
-    x toward it in the width direction), mm; profile (k, 3): the last pass's points near their
+    x toward it in the width direction), mm (the last pass's only, as the stations' figures;
+    (0, 2, 5) before); profile (k, 3): the last pass's points near their
     contours (station, x, y toward the curvature center) mm, for :mod:`geometry.mid_plane`, and
     profile_axes (n, 2, 3) the directions of its x and y per station (:meth:`Cuts.toward_axes`); the
     reference section and its rms (mm) and which
@@ -274,7 +275,6 @@ def section_pass(
     prior = _prior(s.reference)
     result = fit_keystones(c.uv, c.sec, c.n_sec, r, s.stations, prior, sd, s.clips_mm)
     fit, q, dist = result.stations, result.q, result.dist
-    inlier = np.abs(dist.sd) < 0.06
     # what was seen: points near the contour (a bent wire's edges are no model's arcs)
     cov = coverage(dist, c.sec, fit.shape, r, np.abs(dist.sd) < 0.15)
     reference, from_nominal = _reference(c, fit, cov, s, nominal, final, name)
@@ -308,7 +308,7 @@ def section_pass(
         valid=valid,
         fitted=fitted,
         coverage=cov,
-        flank_sums=_flank_sums(c, fit, q, dist, inlier),
+        flank_sums=_flank_sums(c, fit, q, dist, inlier) if s.last else np.zeros((0, 2, 5)),
         profile=_profile(c, fit, q, np.abs(dist.sd) < 0.15) if s.last else np.zeros((0, 3)),
         profile_axes=c.toward_axes(fit.theta),
         reference=reference,
