@@ -124,7 +124,35 @@ def _straight_axis(
     half = min(max(int(round(0.5 * SMOOTH_MM / spacing_mm)), 1), (len(ids) - 1) // 2)
     pad = np.pad(line, half, mode="edge")
     line = np.median(np.lib.stride_tricks.sliding_window_view(pad, 2 * half + 1), axis=1)
-    return line + (QUARTER if 2 * odd.sum() > len(ids) else 0.0), float(votes)
+    return line + QUARTER * _quarters(ids, odd, spacing_mm), float(votes)
+
+
+#: a run of unseen stations this long inside a straight may hide a torsion (no torsion tool
+#: twists over less), mm
+TWIST_GAP_MM = 3.0
+#: a stretch of a straight between such gaps keeps its own quarter when this share of its
+#: seen stations (and at least TWIST_VOTES) fit it
+TWIST_SHARE, TWIST_VOTES = 0.8, 5
+
+
+def _quarters(ids: np.ndarray, odd: np.ndarray, spacing_mm: float) -> np.ndarray:
+    """Whether each of a straight's seen stations (ids (j,) int, in order) lies a quarter off
+    its axes' line (j,) float 0 or 1: the quarter most of them fit (odd (j,) bool: those that
+    fit the odd one), except on a stretch between gaps of TWIST_GAP_MM that fits the other
+    quarter by TWIST_SHARE: the line's angles mod 90 deg cannot follow a torsion it does not
+    see, and a 90 deg torsion (4.50 x 2.36 wire, independent scan generators, seed 2) unseen
+    in its 9 mm had the stations on one side of it started a quarter off and read no straight
+    there."""
+    major = 2 * int(odd.sum()) > len(ids)
+    out = np.full(len(ids), float(major))
+    cuts = np.flatnonzero(np.diff(ids) * spacing_mm > TWIST_GAP_MM) + 1
+    for part in np.split(np.arange(len(ids)), cuts) if len(cuts) else ():
+        n_odd = int(odd[part].sum())
+        own = 2 * n_odd > len(part)
+        agree = max(n_odd, len(part) - n_odd)
+        if own != major and agree >= max(TWIST_SHARE * len(part), TWIST_VOTES):
+            out[part] = float(own)
+    return out
 
 
 #: a step of the width axis between two consecutive samples this near a quarter turn is the

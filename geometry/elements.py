@@ -148,6 +148,17 @@ def fit_line(points_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return centroid, direction
 
 
+def line_weights(
+    points_mm: np.ndarray, center: np.ndarray, direction: np.ndarray, clip_mm: float = 0.02
+) -> np.ndarray:
+    """Tukey weights (m,) in [0, 1] of points (m, 3) mm by their distance to the line (center
+    (3,) mm, unit direction (3,)), scaled by clip_mm or three times the median distance."""
+    rel = points_mm - center
+    dist = np.linalg.norm(rel - np.outer(rel @ direction, direction), axis=1)
+    scale = max(clip_mm, 3.0 * float(np.median(dist)))
+    return np.clip(1.0 - (dist / scale) ** 2, 0.0, None) ** 2
+
+
 def fit_line_robust(
     points_mm: np.ndarray,
     clip_mm: float = 0.02,
@@ -163,10 +174,7 @@ def fit_line_robust(
     if np.dot(p[-1] - p[0], d) < 0:
         d = -d
     for _ in range(iterations):
-        rel = p - c
-        dist = np.linalg.norm(rel - np.outer(rel @ d, d), axis=1)
-        scale = max(clip_mm, 3.0 * float(np.median(dist)))
-        w = np.clip(1.0 - (dist / scale) ** 2, 0.0, None) ** 2
+        w = line_weights(p, c, d, clip_mm)
         if w.sum() < 3:
             break
         c = (w[:, None] * p).sum(axis=0) / w.sum()

@@ -6,8 +6,9 @@ bend's fillet and so its tangent points; then the lines are fitted again on the 
 between the tangent points (less TANGENT_MARGIN_MM) and the fillets once more.
 
 - Bend angle: the spatial angle between the regression lines of its two bounding straights
-  (in the bend plane, so a U reads 180 deg); the curvature integral (the turning of the smoothed
-  tangent across the bend) is kept as a consistency check.
+  (in the bend plane, so a U reads 180 deg; each line through its registration seams' steps:
+  :mod:`geometry.seams`); the curvature integral (the turning of the smoothed tangent across
+  the bend) is kept as a consistency check.
 - Bend radius: the bend's samples projected to the plane of the two lines (for parallel legs:
   the arc's regression plane); a fillet (line - circular arc - line, tangent to both lines) is
   fitted for its one free parameter, parameterized by its tangent point on the first line.
@@ -36,9 +37,10 @@ from scipy.optimize import minimize_scalar
 
 from geometry.bent_section import bend_stations, section_figures
 from geometry.centerline import WireCenterline
-from geometry.elements import Bend, Element, Straight, Torsion, fit_line_robust
+from geometry.elements import Bend, Element, Straight, Torsion
 from geometry.errors import ScanError
 from geometry.face_radius import radius_keys
+from geometry.seams import fit_straight
 from geometry.segment import Region, torsion_ramp
 
 FIT_MARGIN_MM = 0.6  # beyond the curvature-threshold edge of a bend
@@ -76,7 +78,7 @@ def straight_lines(cl: WireCenterline, regs: list[Region]) -> list[Line]:
             sel = sel[cl.valid[sel]] if cl.valid[sel].sum() >= 3 else sel
             if len(sel) < 2:
                 raise ScanError("a straight between two bends is too short to measure")
-        c, d = fit_line_robust(cl.points_mm[sel])
+        c, d = fit_straight(cl.points_mm[sel])
         lines.append(Line(c, d, int(sel[0]), int(sel[-1])))
     return lines
 
@@ -329,7 +331,7 @@ def _refit_lines(
         if len(sel) < 5 or s[sel[-1]] - s[sel[0]] < MIN_LINE_MM:
             out.append(line)
             continue
-        c, d = fit_line_robust(cl.points_mm[sel])
+        c, d = fit_straight(cl.points_mm[sel])
         out.append(Line(c, d, int(sel[0]), int(sel[-1])))
     return out
 

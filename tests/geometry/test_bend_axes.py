@@ -113,6 +113,28 @@ def test_a_straights_stations_take_the_quarter_most_of_them_fit():
     assert np.array_equal(out[~flip], theta[~flip])
 
 
+@pytest.mark.parametrize("side", ["before", "after"])
+def test_a_torsion_the_scan_does_not_see_keeps_each_sides_quarter(side):
+    """A straight twisting by 90 deg over 12 mm whose torsion no station sees (the views missed
+    it), one side of it longer than the other, a few stations fitted a quarter off: each side
+    keeps its own quarter. Its angles mod 90 deg cannot show the torsion, and one vote over the
+    whole straight put the shorter side a quarter off."""
+    n = 200
+    s = np.arange(n) * SPACING_MM
+    t = np.tile([1.0, 0.0, 0.0], (n, 1))
+    e1, e2 = transport_frame(t)
+    rng = np.random.default_rng(6)
+    at = 14.0 if side == "before" else 24.0  # the shorter side before or after the torsion
+    truth = 0.2 + np.radians(90.0) * np.clip((s - at) / 12.0, 0.0, 1.0)
+    noise = rng.uniform(-1.0, 1.0, n) * np.radians(1.0)
+    flip = rng.random(n) < 0.1
+    theta = truth + noise + np.where(flip, np.pi / 2, 0.0)
+    seen = (s < at) | (s > at + 12.0)
+    out = section_angles(np.zeros((n, 3)), t, e1, e2, theta, seen, SPACING_MM)
+    dev = (out - truth + np.pi / 2) % np.pi - np.pi / 2
+    assert np.abs(dev[seen]).max() < np.radians(2.0)
+
+
 def test_a_quarter_turned_frame_sees_the_same_keystone():
     """Points at their distances from a keystone in one frame are at the same distances from
     the quarter-turned shape in a frame turned by 90, 180 or 270 deg (and by 90 + 5 deg: the

@@ -85,14 +85,22 @@ def test_a_near_square_wire_reads_its_elements_and_axes(tmp_path, part, wire, se
     the design's elements and bend axes (either direction of traversal), each bend within
     issue 9's 0.05 deg. The code before the course-based section angles misread the 3-D part's
     axes at both of these seeds."""
+    a = _reads_its_angles(tmp_path, part, wire, WIRE, seed)
+    assert a.to_dict()["wire_from_nominal"]  # seen from above: the table's side never seen
+
+
+def _reads_its_angles(tmp_path, part: list[dict], wire: dict, nominal: dict, seed: int):
+    """The realistic profile's mesh scan of part (bent elements; wire: the true one) analyzed
+    with the nominal wire: the part's elements and bend axes (either direction of traversal),
+    each bend within issue 9's 0.05 deg. Returns the analysis."""
     result, _ = scanning.scan_result(part, wire, seed=seed, name="realistic")
-    a = analyze_file(scanner.write_scan(result, tmp_path / "part.stl"), wire=WIRE)
+    a = analyze_file(scanner.write_scan(result, tmp_path / "part.stl"), wire=nominal)
     got = a.elements if _pattern(a.elements) == _pattern(part) else a.elements[::-1]
     assert _pattern(got) == _pattern(part), _pattern(a.elements)
     for m, d in zip(got, part):
         if d["kind"] == "B":
             assert abs(m["angle_deg"] - d["angle_deg"]) < 0.05, (m, d)
-    assert a.to_dict()["wire_from_nominal"]  # seen from above: the table's side never seen
+    return a
 
 
 #: the paper's part on the 5.00 x 2.00 wire as `make demo` bent it in run 6, part 5 (the truth
@@ -323,3 +331,34 @@ def test_a_near_square_scan_once_read_with_a_false_torsion_reads_its_design(tmp_
         record["final_radius_mm"],
         int(record["scan_seed"]),
     )
+
+
+#: the 3-D part on the 5.00 x 2.00 wire, realistic scan seed 412 (benchmarks/geometry_sweep.py's
+#: worst 3-D angle in 30 seeds): the top flat of the 20 mm straight after bend 3 passes from
+#: one view to another 5 mm along it, its centers step 0.019 mm at the registration seam, and
+#: bend 3 read 0.073 deg off
+SEAM_WIRE = {"width_mm": 5.0, "height_mm": 2.0, "edge_radius_mm": 0.6, "coating_mm": 0.1}
+
+
+def test_a_registration_seam_along_a_straight_does_not_tilt_its_bends(tmp_path):
+    """The realistic scan, analyzed with the nominal wire: the design's elements and axes, each
+    bend within issue 9's 0.05 deg."""
+    _reads_its_angles(tmp_path, SPATIAL_DESIGN, SEAM_WIRE, SEAM_WIRE, 412)
+
+
+def test_a_torsion_unseen_in_its_middle_reads_with_both_its_straights(tmp_path):
+    """The torsion part (a 90 deg torsion between two bends) on the paper's wire, realistic scan
+    seed 2: the three views see nothing of the section over 9 mm of the torsion; it once read
+    S-B-S-T-B-S, the stations on one side of the torsion started a quarter off. Read: the
+    design's elements and axes, the torsion within issue 9's 1 deg of twist, every length
+    within 0.15 mm."""
+    design, wire = accuracy.CASES["torsion_90"]
+    result, _ = scanning.scan_result(design, wire, seed=2, name="realistic")
+    a = analyze_file(scanner.write_scan(result, tmp_path / "part.stl"), wire=wire)
+    truth = reverse_elements(design) if _pattern(a.elements)[1] == "Bw" else design
+    assert _pattern(a.elements) == _pattern(truth), _pattern(a.elements)
+    for m, d in zip(a.elements, truth):
+        if d["kind"] == "T":
+            assert abs(m["twist_deg"] - d["twist_deg"]) < 1.0, (m, d)
+        if d["kind"] in "ST":
+            assert abs(m["length_mm"] - d["length_mm"]) < 0.15, (m, d)
