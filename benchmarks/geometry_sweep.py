@@ -2,7 +2,8 @@
 rejects (with their reasons), misreads (element kinds, bend axes) and the worst error per bend.
 
     .venv/bin/python benchmarks/geometry_sweep.py [--seeds 30] [--first 400] [--cloud]
-        [--cases paper:4.50x2.36,spatial:3.20x2.80,...] [--rejects DIR] [--jsonl FILE]
+        [--cases paper:4.50x2.36,spatial:3.20x2.80,torsion:4.50x2.36,...] [--rejects DIR]
+        [--jsonl FILE]
 
 Scans: plant_fmu.scanning's realistic profile (the FE keystone relation, stripped ends, three
 views from above, seams, spikes, noise, holes, a random pose), mesh (binary STL) unless --cloud,
@@ -35,8 +36,10 @@ WIRES = {
     "5.00x2.00": {"width_mm": 5.0, "height_mm": 2.0, "edge_radius_mm": 0.6, "coating_mm": 0.1},
     "3.00x2.80": {"width_mm": 3.0, "height_mm": 2.8, "edge_radius_mm": 0.7, "coating_mm": 0.1},
 }
-PARTS = {"paper": "paper_3x60", "spatial": "spatial_4bend"}
-DEFAULT_CASES = ",".join(f"{p}:{w}" for p in PARTS for w in list(WIRES)[:3])
+#: the parts by their case names (geometry.accuracy.CASES); the torsion part (a 90 deg torsion
+#: between two bends) only when asked for
+PARTS = {"paper": "paper_3x60", "spatial": "spatial_4bend", "torsion": "torsion_90"}
+DEFAULT_CASES = ",".join(f"{p}:{w}" for p in ("paper", "spatial") for w in list(WIRES)[:3])
 
 
 def per_element_errors(measured: list[dict], truth: list[dict]) -> list[dict[str, float]]:
