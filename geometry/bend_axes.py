@@ -56,13 +56,15 @@ def section_angles(
 
     - a straight (between bends: runs of stations turning more than BENT_PER_MM, gaps up to
       GAP_MM closed): each seen station on its line (their angles mod 90 deg unwrapped along
-      it, a running median over SMOOTH_MM) in the quarter most of them fit;
+      it, a running median over SMOOTH_MM) in the quarter most of them fit (a stretch between
+      gaps that may hide a torsion in the quarter most of its own fit: :func:`_quarters`);
     - a bend: the width axis of the straights beside it (within END_MM of its ends, each
       straight's seen stations, weighed by their votes for its quarter) carried through it in
       the transport frame, made exact by the station's bend axis b = t x turning (b or t x b,
       whichever is nearer) where b lies within ON_AXIS_DEG of it (elsewhere the turning is a
       rough course's wobble). A run that turns less than MIN_TURN_DEG or reaches a leg's end is
-      no bend, and keeps theta; so does a bend with no seen straight beside it.
+      no bend, and keeps theta; so does a bend with no seen straight beside it, and a run that
+      twists the section between its straights (:func:`_twisted`: a torsion).
 
     A station within KEEP_DEG of the course's angle keeps its own (its fit knows better than a
     line); each other angle is given mod 180 deg nearest theta. turning (n, 3) 1/mm: the
@@ -95,7 +97,7 @@ def section_angles(
         if i1 in straights:
             axis, votes = straights[i1]
             meet += votes * np.exp(2j * np.mean(axis[:reach]))
-        if meet == 0:
+        if meet == 0 or _twisted(straights, i0, i1, reach, t):
             continue
         ref = 0.5 * np.angle(meet)
         # the bend's axis b or t x b, whichever is nearer it: its offset mod 90 deg
@@ -105,6 +107,29 @@ def section_angles(
     # a station near where the course puts it keeps its own fit
     near = np.abs((out - theta + 0.5 * np.pi) % np.pi - 0.5 * np.pi) < np.radians(KEEP_DEG)
     return np.where(near, theta, out)
+
+
+#: a run of bent stations turning less than this between straights whose width axes part by
+#: more than TWIST_APART_DEG is a torsion's stretch that a rough course took for a bend, deg (a
+#: 90 deg torsion's boxes turned the first pass's course by 5 to 10 deg)
+TWIST_RUN_DEG, TWIST_APART_DEG = 15.0, 30.0
+
+
+def _twisted(straights: dict, i0: int, i1: int, reach: int, t: np.ndarray) -> bool:
+    """Whether the bent run i0:i1 (tangents t (n, 3)) is a torsion, not a bend: it turns less
+    than TWIST_RUN_DEG and the straights on both sides of it (straights: their axes and votes
+    by the run's ends) meet it with width axes more than TWIST_APART_DEG apart (mod 180 deg; a
+    bend does not twist the section). Carrying one straight's axis through it had the stations
+    before a 90 deg torsion (4.50 x 2.36 wire, independent scan generators, seed 4) started 70
+    deg off, and the part read with no torsion."""
+    if i0 not in straights or i1 not in straights:
+        return False
+    if np.dot(t[i0], t[i1 - 1]) < np.cos(np.radians(TWIST_RUN_DEG)):
+        return False
+    a0 = np.mean(straights[i0][0][-reach:])
+    a1 = np.mean(straights[i1][0][:reach])
+    apart = abs((a1 - a0 + 0.5 * np.pi) % np.pi - 0.5 * np.pi)
+    return bool(apart > np.radians(TWIST_APART_DEG))
 
 
 def _straight_axis(

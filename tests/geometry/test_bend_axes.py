@@ -135,6 +135,22 @@ def test_a_torsion_the_scan_does_not_see_keeps_each_sides_quarter(side):
     assert np.abs(dev[seen]).max() < np.radians(2.0)
 
 
+def test_a_torsion_a_rough_course_turns_is_no_bend():
+    """A course that turns by 8 deg where the section twists by 90 deg (a first pass's boxes
+    in a torsion), its stations fitted along the twist: they keep their angles (carrying one
+    straight's axis through it started the stations before the torsion 70 deg off), while a
+    bend of 60 deg between the same straights still takes its axis."""
+    for angle_deg, keeps in ((8.0, True), (60.0, False)):
+        t, k, e1, e2 = _course(angle_deg=angle_deg, rho_mm=12.0)
+        n = len(t)
+        bent = np.linalg.norm(k, axis=1) > 0.03
+        i0, i1 = np.flatnonzero(bent)[[0, -1]]
+        ramp = np.clip((np.arange(n) - i0) / (i1 - i0), 0.0, 1.0)
+        theta = 0.2 + np.radians(90.0) * ramp
+        out = section_angles(k, t, e1, e2, theta, ~bent, SPACING_MM)
+        assert np.array_equal(out[bent], theta[bent]) == keeps, angle_deg
+
+
 def test_a_quarter_turned_frame_sees_the_same_keystone():
     """Points at their distances from a keystone in one frame are at the same distances from
     the quarter-turned shape in a frame turned by 90, 180 or 270 deg (and by 90 + 5 deg: the
