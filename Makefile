@@ -14,8 +14,11 @@ STAMP  := $(VENV)/.installed
 demo: setup fmu
 	$(BIN)/hairpin-watch demo
 
+# Two pytest workers (pytest-xdist), each taking a whole test file at a time (module fixtures such
+# as tests/loop/test_loop.py's 8-run loop run once), in collection order: the single-test loop files
+# would otherwise come last and one worker would finish alone.
 test: setup fmu lint
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n 2 --dist loadfile --no-loadscope-reorder
 
 lint: setup
 	$(BIN)/ruff check .
