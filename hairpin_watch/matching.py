@@ -25,7 +25,6 @@ from typing import Any, cast
 
 import numpy as np
 
-from geometry.bent_section import SECTION_KEYS as BEND_SECTION_KEYS
 from geometry.elements import Element, bends, reverse_elements, wrap_deg
 
 
@@ -48,7 +47,7 @@ class Match:
 
     def features(self) -> dict[str, Any]:
         """The journal's 'features' (JSON); ``section`` holds per bend (design order) its section
-        as bent (:data:`SECTION_KEYS` the geometry model measured)."""
+        as bent (the :func:`section_keys` the geometry model measured)."""
         return {
             "section": self.sections(),
             "direction": self.direction,
@@ -63,17 +62,23 @@ class Match:
         }
 
     def sections(self) -> list[dict[str, float | None]]:
-        """Per bend, in the design's order, the keys of :data:`SECTION_KEYS` it has (None: not
+        """Per bend, in the design's order, the keys of :func:`section_keys` it has (None: not
         measured)."""
+        keys = section_keys()
         return [
-            {k: cast(dict[str, float | None], b)[k] for k in SECTION_KEYS if k in b}
+            {k: cast(dict[str, float | None], b)[k] for k in keys if k in b}
             for b in bends(self.elements)
         ]
 
 
-#: a bend's section as bent, as the geometry model reports it (a quantity it did not measure:
-#: None, JSON null)
-SECTION_KEYS = (*BEND_SECTION_KEYS, "section_coverage")
+def section_keys() -> tuple[str, ...]:
+    """A bend's section as bent, as the geometry model reports it (a quantity it did not
+    measure: None, JSON null). Imported when asked: geometry.bent_section brings scipy.signal
+    (a second or more of start-up), which a process that reads no scan (``init``, ``status``,
+    the CLI's checks) does without."""
+    from geometry.bent_section import SECTION_KEYS
+
+    return (*SECTION_KEYS, "section_coverage")
 
 
 def _pattern(elements: Sequence[Element]) -> str:
