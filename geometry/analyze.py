@@ -53,6 +53,7 @@ from geometry.bent_section import SECTION_KEYS
 from geometry.centerline import WireCenterline, centerline_from_points
 from geometry.elements import Bend, Element, bends
 from geometry.errors import ScanError
+from geometry.face_radius import MAX_RADIUS_SE_MM
 from geometry.features import elements as extract_elements
 from geometry.passes import MIN_SECTION_COVERAGE
 from geometry.segment import MIN_BEND_DEG, Region, regions
@@ -312,8 +313,9 @@ def _covered(elems: list[Element]) -> list[Element]:
     (RADIUS_KEYS, SECTION_KEYS) are None, and so are the lengths of the elements beside it (they
     end at its fillet's tangent points): each named in its element's ``unmeasured`` list with
     the reason and figure. A bend seen enough whose radius no reading pins (radius_se_mm not
-    finite: its fillet fits a range of radii equally and no face was read) has its radius
-    (RADIUS_KEYS) and the lengths beside it None the same way; its section stays. A copy."""
+    finite: its fillet fits a range of radii equally and no face was read, or above
+    MAX_RADIUS_SE_MM: :mod:`geometry.face_radius`) has its radius (RADIUS_KEYS) and the lengths
+    beside it None the same way; its section stays. A copy."""
     out = [cast(dict[str, Any], dict(e)) for e in elems]
     k = 0
     for i, e in enumerate(out):
@@ -332,6 +334,13 @@ def _covered(elems: list[Element]) -> list[Element]:
         elif e.get("radius_se_mm") is not None and not math.isfinite(e["radius_se_mm"]):
             reason = (
                 f"bend {k}: {UNPINNED}: its radius and the lengths of its straights not measured"
+            )
+            _unmeasured(e, RADIUS_KEYS, reason)
+        elif (e.get("radius_se_mm") or 0.0) > MAX_RADIUS_SE_MM:
+            reason = (
+                f"bend {k}: its radius' standard error is {e['radius_se_mm']:.2f} mm, "
+                f"{MAX_RADIUS_SE_MM:.2f} mm at most: its radius and the lengths of its straights "
+                "not measured"
             )
             _unmeasured(e, RADIUS_KEYS, reason)
         else:

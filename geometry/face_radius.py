@@ -23,9 +23,17 @@ The fit (:func:`_revolution_fit`): the flat's radius, one radius per thin bin of
 and the axis' position in the bend plane, robust Gauss-Newton started about the fillet's center
 (the radii first, the axis held, so that outliers are out before it moves; its steps bounded:
 a 30 deg arc pins the axis along its bisector only by its sagitta). The bend's radius
-(:func:`combined`) is the inverse-variance mean of the fillet's and the faces' readings; on the
-realistic profile's scans the faces' own error runs to 0.2 mm on a 30 deg bend (a few
-micrometres of waviness along its arc, the views' seams), where the fillet's runs to 1.2 mm.
+(:func:`combined`) is the inverse-variance mean of the fillet's and the faces' readings, each
+with what its own fit does not see: a read of a bend's curvature is one of a sagitta, theta^2 / 8
+of the radius (0.034 at 30 deg), so micrometres of the face's position across its arc are a
+tenth of a millimetre of radius. For the faces that is a step of the views' seams along the arc
+(FACE_SHALLOW_MM; on the realistic profile's 30 deg bends their error ran to twice their fit's
+own); for the fillet of a bend whose centerline was placed from one face of the pair in its
+plane, the half thinning that moves that centerline across the arc and not along the lines
+(FILLET_OFFSET_MM), 28 times larger at 30 deg: there the fillet read 0.4 to 0.9 mm off where its
+fit said 0.1. A radius whose standard error so taken is above MAX_RADIUS_SE_MM is not
+measured (:func:`geometry.analyze._covered`), nor the lengths of its straights, which end at
+the tangent points of the fillet of that radius on the two lines (:func:`tangent_points`).
 """
 
 from __future__ import annotations
@@ -43,10 +51,6 @@ if TYPE_CHECKING:
 ARC_MARGIN = 0.04
 #: how far a face point may lie off the face's expected radius, outward of its flat, mm
 BAND_MM = 0.2
-#: width of the bins across the bending plane over which a face's radius is one, mm
-BIN_MM = 0.025
-#: how far into an edge arc past the flat a face is taken, a share of the edge radius
-EDGE_SHARE = 0.5
 #: points a face needs on its flat to be read
 MIN_FLAT_POINTS = 40
 #: residuals beyond this many robust standard deviations are left out of the face fit
@@ -57,8 +61,21 @@ MAX_AXIS_SHIFT_MM = 3.0
 #: the most one Gauss-Newton step moves the axis, mm
 MAX_STEP_MM = 0.3
 #: what a face's radius carries beyond its fit's own error, mm: the half thinning in the
-#: bending plane (up to 0.03 mm in the FE relation's bends) and the views' seams (0.01 mm)
+#: bending plane (up to 0.03 mm in the FE relation's bends) ...
 FACE_SYSTEMATIC_MM = 0.01
+#: ... and what the views' seams and the face's waviness add at a bend of 30 deg, mm, falling as
+#: 1 / theta^4 (measured, independent scan generators: on the realistic profile's 30 deg bends
+#: the face's error had an sd of 0.09 mm where its fit's own said 0.05; on the paper part's
+#: 60 deg bends it kept within its fit's, and 0.018 mm more, a sagitta's 1 / theta^2, read the
+#: paper part's radii up to 0.006 mm worse)
+FACE_SHALLOW_MM = 0.07
+#: how far (mm) the arc of a bend's centerline placed from one face of the pair in its plane
+#: may sit off the lines' fillet beyond what its fit sees (the half thinning the fillet's free
+#: offset did not take), a radius error 1 / (1 / cos(theta / 2) - 1) times larger (0.2 mm at
+#: 30 deg: there the fillet's error had an sd of 0.2 mm, up to 0.9, where its fit's was 0.1)
+FILLET_OFFSET_MM = 0.007
+#: the largest standard error (mm) of a measured radius: above it the radius is None
+MAX_RADIUS_SE_MM = 0.15
 
 
 @dataclass(frozen=True)
@@ -110,51 +127,100 @@ def face_radius(
     phi = np.arctan2(x, y)  # 0 at the entry, theta at the exit
     margin = ARC_MARGIN * theta_rad
     in_arc = (phi > margin) & (phi < theta_rad - margin)
+    q, z = np.stack([x[in_arc], y[in_arc]], 1), z[in_arc]
+    r = np.linalg.norm(q, axis=1)
     flat_half = across_half_mm - edge_radius_mm
-    reads = []
-    for face, sign in (("inner", -1.0), ("outer", 1.0)):
-        r0 = rho_mm + sign * 0.5 * extent_mm
-        off = (np.hypot(x, y) - r0) * -sign  # toward the section's inside positive
-        keep = (
-            in_arc
-            & (off > -BAND_MM)
-            & (off < EDGE_SHARE * edge_radius_mm + BAND_MM)
-            & (np.abs(z) < flat_half + EDGE_SHARE * edge_radius_mm)
+    col, normal = np.full(len(q), -1), np.zeros((len(q), 2))
+    for k, sign in enumerate((-1.0, 1.0)):
+        _face_bins(
+            r, z, rho_mm + sign * 0.5 * extent_mm, sign, flat_half, edge_radius_mm, col, normal, k
         )
-        fit = _revolution_fit(np.stack([x[keep], y[keep]], 1), z[keep], flat_half - 0.15)
-        if fit is not None and abs(fit[0] - r0) < MAX_AXIS_SHIFT_MM:
-            radius, se, n = fit
-            reads.append(FaceRadius(radius - (0.0 if sign < 0 else extent_mm), se, face, n))
+    fits = _revolution_fit(q[col >= 0], normal[col >= 0], z[col >= 0], col[col >= 0])
+    reads = [
+        FaceRadius(radius - (0.0 if k == 0 else extent_mm), se, face, n)
+        for k, face in enumerate(("inner", "outer"))
+        if (fit := fits.get(k)) is not None
+        for radius, se, n in [fit]
+        if abs(radius - (rho_mm + (k - 0.5) * extent_mm)) < MAX_AXIS_SHIFT_MM
+    ]
     if len(reads) == 2:  # both faces: their mean cancels the half thinning each carries
-        a, b = reads
+        a, b = reads  # (about one axis: its error is common to both, and stays)
         return FaceRadius(
             0.5 * (a.radius_mm + b.radius_mm),
-            0.5 * math.hypot(a.se_mm, b.se_mm),
+            0.5 * (a.se_mm + b.se_mm),
             "both",
             a.points + b.points,
         )
     return reads[0] if reads else None
 
 
+#: width of the bins of the edge arcs by the angle about their centers in the section, deg
+ANGLE_BIN_DEG = 6.0
+
+
+def _face_bins(
+    r: np.ndarray,
+    z: np.ndarray,
+    r0: float,
+    sign: float,
+    flat_half_mm: float,
+    edge_radius_mm: float,
+    col: np.ndarray,
+    normal: np.ndarray,
+    face: int,
+) -> None:
+    """The points of one face in the bending plane (sign -1: the inner, +1: the outer face,
+    about radius r0 mm) and of its two edge arcs: each in a bin (col (m,) int, -1: none) with
+    its section's normal (normal (m, 2): outward in (r, z)); r, z (m,) mm the points' radius
+    about the fillet's axis and their coordinate across the bending plane. The flat (|z| <
+    flat_half_mm - 0.15, bin 2 * face * (1 + 2 n_edge)) finds the face's radius first (its
+    median); the edge arcs' bins are ANGLE_BIN_DEG of the angle about their centers, the flat's
+    end at 0. In place."""
+    off = sign * (r - r0)  # outward of the face positive
+    flat = (np.abs(z) < flat_half_mm - 0.15) & (np.abs(off) < BAND_MM) & (col < 0)
+    if flat.sum() >= MIN_FLAT_POINTS:
+        r0 = float(np.median(r[flat]))
+        off = sign * (r - r0)
+    n_edge = int(round(90.0 / ANGLE_BIN_DEG))
+    base = face * (1 + 2 * n_edge)
+    flat = (np.abs(z) < flat_half_mm - 0.15) & (np.abs(off) < BAND_MM) & (col < 0)
+    col[flat], normal[flat] = base, (sign, 0.0)
+    # the edge arcs about their centers r_e inside the face, at the flat's ends
+    dr, dz = off + edge_radius_mm, np.abs(z) - flat_half_mm
+    alpha = np.degrees(np.arctan2(dz, dr))
+    edge = (
+        ~flat
+        & (col < 0)
+        & (dr > 0.0)
+        & (alpha < 90.0)
+        & (np.abs(np.hypot(dr, np.maximum(dz, 0.0)) - edge_radius_mm) < BAND_MM)
+    )
+    k = np.clip(alpha / ANGLE_BIN_DEG, 0, n_edge - 1).astype(int)
+    a = np.radians((k + 0.5) * ANGLE_BIN_DEG)
+    col[edge] = (base + 1 + k + n_edge * (z > 0))[edge]
+    normal[edge] = np.stack([sign * np.cos(a), np.sign(z) * np.sin(a)], 1)[edge]
+
+
 def _revolution_fit(
-    q: np.ndarray, z: np.ndarray, flat_half_mm: float
-) -> tuple[float, float, int] | None:
-    """The radius (mm) of a face's flat about an axis fitted with it, its standard error and
-    the points used: q (m, 2) mm the points in the bend plane (about the fillet's center), z
-    (m,) mm across it. The flat (|z| < flat_half_mm) has one radius; every BIN_MM bin of z
-    beyond it (the edge arcs) its own; the axis' position in the plane is free. The radii are
-    the bins' mean radii about the axis (eliminated), Gauss-Newton moves the axis, residuals
-    beyond CLIP_SD robust standard deviations left out; None where the flat has fewer than
-    MIN_FLAT_POINTS points or the axis runs off."""
-    flat = np.abs(z) < flat_half_mm
-    if flat.sum() < MIN_FLAT_POINTS:
-        return None
-    bins = np.where(flat, 0, 1 + np.floor((z - z.min()) / BIN_MM).astype(int))
-    _, col = np.unique(bins, return_inverse=True)
+    q: np.ndarray, normal: np.ndarray, z: np.ndarray, col: np.ndarray
+) -> dict[int, tuple[float, float, int]]:
+    """The radii (mm) of the faces' flats about an axis fitted with them, their standard errors
+    and the points used, per face (0 inner, 1 outer) whose flat shows MIN_FLAT_POINTS: q (m, 2)
+    mm the points in the bend plane (about the fillet's center), normal (m, 2) their section's
+    normal in (r, z), z (m,) mm across the plane, col (m,) their bins (:func:`_face_bins`).
+    Every bin lies at one distance along its normal (eliminated); Gauss-Newton moves the axis
+    (its steps bounded), residuals beyond CLIP_SD robust standard deviations left out; {}
+    where the axis runs off."""
+    n_edge = int(round(90.0 / ANGLE_BIN_DEG))
+    flats = {k: col == k * (1 + 2 * n_edge) for k in (0, 1)}
+    flats = {k: f for k, f in flats.items() if f.sum() >= MIN_FLAT_POINTS}
+    if not flats:
+        return {}
+    _, col = np.unique(col, return_inverse=True)
     k = int(col.max()) + 1
     c, use = np.zeros(2), np.ones(len(q), bool)
-    for it in range(7):
-        res, ju, radii = _projected(q, col, k, c, use)
+    for it in range(8):
+        res, ju, _ = _projected(q, normal, z, col, k, c, use)
         if it > 0:  # the axis held at first: the outliers go before it moves
             a = ju[use]
             step = -np.linalg.solve(a.T @ a, a.T @ res[use])
@@ -163,50 +229,91 @@ def _revolution_fit(
                 step *= MAX_STEP_MM / shift
             c = c + step
             if not np.all(np.isfinite(c)) or np.linalg.norm(c) > MAX_AXIS_SHIFT_MM:
-                return None
-            res, ju, radii = _projected(q, col, k, c, use)
+                return {}
+            res, ju, _ = _projected(q, normal, z, col, k, c, use)
         sd = max(1.4826 * float(np.median(np.abs(res[use]))), 1e-3)
         use = np.abs(res) < CLIP_SD * sd
-    res, ju, radii = _projected(q, col, k, c, use)
+    res, ju, dist = _projected(q, normal, z, col, k, c, use)
     n = int(use.sum())
     var = float(np.sum(res[use] ** 2)) / max(n - (2 + k), 1)
-    a = ju[use]
-    flat_use = flat & use
-    # the flat's radius: its points' mean radius, and the axis' own error through it
-    g = -np.mean((q[flat_use] - c) / np.linalg.norm(q[flat_use] - c, axis=1)[:, None], axis=0)
-    se2 = var / max(int(flat_use.sum()), 1) + float(g @ np.linalg.solve(a.T @ a, g)) * var
-    flat_col = int(col[np.flatnonzero(flat)[0]])
-    return (float(radii[flat_col]), math.sqrt(se2), n) if se2 > 0 else None
+    cov = np.linalg.inv(ju[use].T @ ju[use]) * var
+    out = {}
+    for face, flat in flats.items():
+        f = flat & use
+        if f.sum() < MIN_FLAT_POINTS // 2:
+            continue
+        # the flat's radius: its points' mean radius, and the axis' own error through it
+        d = q[f] - c
+        g = -np.mean(d / np.linalg.norm(d, axis=1)[:, None], axis=0)
+        se2 = var / int(f.sum()) + float(g @ cov @ g)
+        out[face] = (float(abs(dist[col[np.flatnonzero(f)[0]]])), math.sqrt(se2), n)
+    return out
 
 
 def _projected(
-    q: np.ndarray, col: np.ndarray, k: int, c: np.ndarray, use: np.ndarray
+    q: np.ndarray,
+    normal: np.ndarray,
+    z: np.ndarray,
+    col: np.ndarray,
+    k: int,
+    c: np.ndarray,
+    use: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """About an axis at c (2,) mm: the points' residuals (m,) from their bin's mean radius
-    (bins col (m,) of k; means over the used points), the residuals' derivative (m, 2) by c
-    with the bins' radii eliminated, and the bins' radii (k,), mm."""
+    """About an axis at c (2,) mm: the points' residuals (m,) along their normals (m, 2) in
+    (r, z) from their bin's mean distance (bins col (m,) of k; means over the used points),
+    the residuals' derivative (m, 2) by c with the bins' distances eliminated, and the bins'
+    distances (k,), mm (a flat of the inner face: minus its radius)."""
     d = q - c
     r = np.linalg.norm(d, axis=1)
-    u = d / r[:, None]
+    val = normal[:, 0] * r + normal[:, 1] * z
+    jac = -normal[:, :1] * d / r[:, None]
     w = use.astype(float)
     count = np.maximum(np.bincount(col, w, k), 1.0)
-    radii = np.bincount(col, w * r, k) / count
-    u_mean = np.stack([np.bincount(col, w * u[:, j], k) / count for j in range(2)], 1)
-    return r - radii[col], -(u - u_mean[col]), radii
+    dist = np.bincount(col, w * val, k) / count
+    j_mean = np.stack([np.bincount(col, w * jac[:, j], k) / count for j in range(2)], 1)
+    return val - dist[col], jac - j_mean[col], dist
 
 
-def combined(radius_mm: float, se_mm: float, face: FaceRadius | None) -> tuple[float, float, str]:
-    """The bend's inner radius from its centerline fillet (radius_mm, its standard error se_mm)
-    and its faces' reading: their inverse-variance mean, the face's error taken with
-    FACE_SYSTEMATIC_MM -> (radius mm, its standard error mm, "centerline" or
-    "centerline+face"). The two err independently: the fillet by where the stations' centers
-    were placed, the faces by their points' noise along a short arc."""
+def combined(
+    radius_mm: float,
+    se_mm: float,
+    face: FaceRadius | None,
+    theta_rad: float,
+    one_sided: bool,
+) -> tuple[float, float, str]:
+    """The bend's inner radius from its centerline fillet (radius_mm, its fit's standard error
+    se_mm) and its faces' reading: their inverse-variance mean, each error taken with what its
+    fit does not see (:func:`systematics`; theta_rad the bend's angle, one_sided: its centerline
+    placed from one face of the pair in its plane) -> (radius mm, its standard error mm,
+    "centerline" or "centerline+face"). The two err independently: the fillet by where the
+    stations' centers were placed, the faces by their points along a short arc."""
+    line_sys, face_sys = systematics(theta_rad, one_sided)
+    se_line = math.hypot(se_mm, line_sys)
     if face is None or not (se_mm > 0):
-        return radius_mm, se_mm, "centerline"
-    w_line = 1.0 / se_mm**2
-    w_face = 1.0 / (face.se_mm**2 + FACE_SYSTEMATIC_MM**2)
+        return radius_mm, se_line, "centerline"
+    w_line = 1.0 / se_line**2
+    w_face = 1.0 / (face.se_mm**2 + FACE_SYSTEMATIC_MM**2 + face_sys**2)
     mean = (w_line * radius_mm + w_face * face.radius_mm) / (w_line + w_face)
     return mean, 1.0 / math.sqrt(w_line + w_face), "centerline+face"
+
+
+def systematics(theta_rad: float, one_sided: bool) -> tuple[float, float]:
+    """What the fillet's and the faces' radii (mm) carry beyond their fits' errors at a bend of
+    theta_rad: FILLET_OFFSET_MM over the fillet's lever 1 / cos(theta / 2) - 1 where its
+    centerline was placed from one face (one_sided; else 0), FACE_SHALLOW_MM times
+    (30 deg / theta)^4."""
+    half = 0.5 * min(float(theta_rad), 0.999 * math.pi)
+    lever = 1.0 / math.cos(half) - 1.0
+    line = FILLET_OFFSET_MM / lever if one_sided and lever > 0 else 0.0
+    return line, FACE_SHALLOW_MM * (math.radians(30.0) / max(float(theta_rad), 1e-3)) ** 4
+
+
+def tangent_points(bi: dict[str, Any], rho_mm: float) -> tuple[np.ndarray, np.ndarray]:
+    """The tangent points (each (3,) mm) on a bend's two lines of the fillet of centerline
+    radius rho_mm (bi: its record, with its own fillet's rho, theta, t_in, t_out, d1, d2): each
+    moves away from the lines' corner by tan(theta / 2) per mm of radius."""
+    shift = (rho_mm - float(bi["rho"])) * math.tan(0.5 * float(bi["theta"]))
+    return bi["t_in"] - shift * bi["d1"], bi["t_out"] + shift * bi["d2"]
 
 
 def _face_reading(cl: WireCenterline, bi: dict[str, Any], points: np.ndarray) -> FaceRadius | None:
@@ -231,10 +338,17 @@ def radius_keys(
 ) -> dict[str, Any]:
     """A bend's radius keys (radius_mm, centerline_radius_mm, arc_length_mm, radius_se_mm,
     radius_from, face_radius_mm, face_radius_se_mm): its fillet's (bi: its record in
-    :func:`geometry.features.elements`: rho, rho_se, theta, extent, axis, center, d1, t_in),
-    weighed with its faces' reading where points (n, 3) mm are given (:func:`combined`)."""
+    :func:`geometry.features.elements`: rho, rho_se, theta, extent, axis, center, d1, t_in and
+    one_sided), weighed with its faces' reading where points (n, 3) mm are given
+    (:func:`combined`)."""
     face = None if points is None else _face_reading(cl, bi, points)
-    radius, se, source = combined(float(bi["rho"] - 0.5 * bi["extent"]), float(bi["rho_se"]), face)
+    radius, se, source = combined(
+        float(bi["rho"] - 0.5 * bi["extent"]),
+        float(bi["rho_se"]),
+        face,
+        float(bi["theta"]),
+        bool(bi.get("one_sided", False)),
+    )
     keys: dict[str, Any] = {
         "radius_mm": radius,
         "centerline_radius_mm": radius + 0.5 * float(bi["extent"]),

@@ -16,7 +16,7 @@ between the tangent points (less TANGENT_MARGIN_MM) and the fillets once more.
   Given the scan's surface points, the bend's seen inner and outer faces read the radius too
   (:mod:`geometry.face_radius`, independent of where the stations' centers were placed), and
   radius_mm is the two readings' inverse-variance mean (radius_from "centerline+face"); the
-  straights' lengths stay between the fillet's tangent points.
+  straights end at the tangent points of the fillet of that radius on their lines.
 - Straight lengths: between the tangent points of the fillets (and the leg ends).
 - Axis: where the curvature direction lies in the section frame (h: along a_h, w: along a_w).
 - rotation_deg: signed angle about the straight between two bends, from the previous bend's
@@ -38,7 +38,7 @@ from geometry.bent_section import bend_stations, section_figures
 from geometry.centerline import WireCenterline
 from geometry.elements import Bend, Element, Straight, Torsion, fit_line_robust
 from geometry.errors import ScanError
-from geometry.face_radius import radius_keys
+from geometry.face_radius import radius_keys, tangent_points
 from geometry.segment import Region, torsion_ramp
 
 FIT_MARGIN_MM = 0.6  # beyond the curvature-threshold edge of a bend
@@ -351,9 +351,12 @@ def _second_round(
     sel = np.flatnonzero((s >= a0) & (s <= a1))
     shifted = one_sided_in_plane(cl, a0 + FILLET_SIDE_MM, a1 - FILLET_SIDE_MM, first["axis"])
     bi = _bend(cl, r, l1, l2, sel, shifted)
-    # its radius off its faces too; the tangent points stay the fillet's (moved to the fillet of
-    # that radius, a loop scan's leg read 0.156 mm off where the fillet's read 0.104)
-    bi["radius_keys"] = radius_keys(cl, bi, points)
+    bi["one_sided"] = shifted
+    # its radius off its faces too, and the straights' ends at the tangent points of the fillet
+    # of that radius (the fillet's own read the 3-D part's 30 deg bend 0.9 mm over the design's
+    # radius and its straights 0.25 mm short, where the faces' radius was 0.04 mm off)
+    bi["radius_keys"] = keys = radius_keys(cl, bi, points)
+    bi["ends"] = tangent_points(bi, keys["centerline_radius_mm"])
     return bi
 
 
@@ -400,14 +403,14 @@ def elements(
             arc0 = float(s[0])
         else:
             bi = bend_info[j - 1]
-            start = float((bi["t_out"] - line.center) @ d)
+            start = float((bi["ends"][1] - line.center) @ d)
             arc0 = _nearest_arc(cl, bi["t_out"])
         if j == nS - 1:
             end = float((pts[-1] - line.center) @ d)
             arc1 = float(s[-1])
         else:
             bi = bend_info[j]
-            end = float((bi["t_in"] - line.center) @ d)
+            end = float((bi["ends"][0] - line.center) @ d)
             arc1 = _nearest_arc(cl, bi["t_in"])
         # the twist search window reaches half into the neighbouring bends (their level)
         w0 = arc0 - (0.5 * bend_info[j - 1]["rho"] * bend_info[j - 1]["theta"] if j > 0 else 0.0)

@@ -197,3 +197,30 @@ def test_a_bend_seen_enough_whose_radius_nothing_pins_has_no_radius_nor_lengths_
     assert out[3]["unmeasured"] == [{"quantity": q, "reason": reason} for q in RADIUS_KEYS]
     assert out[2]["length_mm"] is None and out[4]["length_mm"] is None
     assert out[4]["unmeasured"] == [{"quantity": "length_mm", "reason": reason}]
+
+
+def test_a_bend_whose_radius_is_too_uncertain_has_no_radius_nor_lengths_beside_it():
+    """A radius whose standard error is above MAX_RADIUS_SE_MM (its fillet unpinned, its one
+    face's read from a short arc) is None with the figure, and so are the lengths beside it;
+    one at the limit is measured."""
+    from geometry.analyze import RADIUS_KEYS, _covered
+    from geometry.face_radius import MAX_RADIUS_SE_MM
+
+    bend = {"kind": "B", "angle_deg": 30.0, "radius_mm": 2.93, "axis": "w", "rotation_deg": 0.0}
+    bend |= {"centerline_radius_mm": 5.3, "arc_length_mm": 2.8, "section_coverage": 0.34}
+    elems = [
+        {"kind": "S", "length_mm": 20.0},
+        {**bend, "radius_se_mm": MAX_RADIUS_SE_MM},
+        {"kind": "S", "length_mm": 40.0},
+        {**bend, "radius_se_mm": 0.19},
+        {"kind": "S", "length_mm": 30.0},
+    ]
+    out = _covered(elems)
+    assert out[:2] == elems[:2]  # at the limit: measured
+    reason = (
+        f"bend 2: its radius' standard error is 0.19 mm, {MAX_RADIUS_SE_MM:.2f} mm at most: its "
+        "radius and the lengths of its straights not measured"
+    )
+    assert all(out[3][q] is None for q in RADIUS_KEYS) and out[3]["angle_deg"] == 30.0
+    assert out[3]["unmeasured"] == [{"quantity": q, "reason": reason} for q in RADIUS_KEYS]
+    assert out[2]["length_mm"] is None and out[4]["length_mm"] is None

@@ -13,7 +13,14 @@ import pytest
 import trimesh
 
 from geometry.deformed_wire import BendSection, Deformation
-from geometry.face_radius import FaceRadius, bend_frame, combined, face_radius
+from geometry.face_radius import (
+    FaceRadius,
+    bend_frame,
+    combined,
+    face_radius,
+    systematics,
+    tangent_points,
+)
 from geometry.sweep import centerline, sweep_mesh
 from tests.geometry.geomkit import WIRE_MM
 
@@ -94,10 +101,40 @@ def test_no_face_seen_reads_nothing(surface):
 
 def test_combined_weighs_the_two_readings_by_their_errors():
     """A fillet 0.8 mm off with its standard error 0.26 mm (a bend whose stations were dropped)
-    is pulled to within 0.1 mm of a face reading with 0.05 mm; a well pinned fillet stays."""
+    is pulled to within 0.1 mm of a face reading with 0.05 mm; a well pinned fillet stays; with
+    no face the fillet's error is its fit's (its centerline placed from both faces)."""
     face = FaceRadius(3.0, 0.05, "inner", 200)
-    radius, se, source = combined(3.8, 0.26, face)
-    assert abs(radius - 3.0) < 0.1 and se < 0.052 and source == "centerline+face"
-    radius, _, _ = combined(3.01, 0.005, face)
+    theta = math.radians(60.0)
+    radius, se, source = combined(3.8, 0.26, face, theta, False)
+    assert abs(radius - 3.0) < 0.1 and se < 0.06 and source == "centerline+face"
+    radius, _, _ = combined(3.01, 0.005, face, theta, False)
     assert abs(radius - 3.01) < 0.005
-    assert combined(3.8, 0.26, None) == (3.8, 0.26, "centerline")
+    assert combined(3.8, 0.26, None, theta, False) == (3.8, 0.26, "centerline")
+
+
+def test_a_shallow_bends_one_sided_fillet_weighs_little_and_the_faces_error_grows():
+    """At 30 deg a fillet placed from one face carries 1 / (1 / cos 15 deg - 1) = 28 times the
+    offset its fit does not see: its reading 0.5 mm off with its fit's 0.1 mm moves the face's
+    by less than 0.1 mm; the errors grow as the angle falls (the faces' as 1 / theta^4)."""
+    face = FaceRadius(3.0, 0.05, "outer", 200)
+    shallow = math.radians(30.0)
+    radius, se, _ = combined(3.5, 0.1, face, shallow, True)
+    assert abs(radius - 3.0) < 0.1 and se > 0.05
+    line_30, face_30 = systematics(shallow, True)
+    line_60, face_60 = systematics(2.0 * shallow, True)
+    assert line_30 > 3.0 * line_60 and face_30 == pytest.approx(16.0 * face_60)
+    assert systematics(shallow, False)[0] == 0.0
+
+
+def test_the_tangent_points_move_with_the_radius_along_the_lines():
+    """The fillet of a radius 0.5 mm larger between the same two lines touches them
+    0.5 tan(theta / 2) mm farther from their corner, on each line."""
+    theta = math.radians(75.0)
+    d1, d2 = np.array([1.0, 0.0, 0.0]), np.array([math.cos(theta), math.sin(theta), 0.0])
+    rho = 4.0
+    tan_len = rho * math.tan(0.5 * theta)  # the corner at the origin
+    bi = {"rho": rho, "theta": theta, "d1": d1, "d2": d2, "t_in": -tan_len * d1}
+    bi["t_out"] = tan_len * d2
+    t_in, t_out = tangent_points(bi, rho + 0.5)
+    far = (rho + 0.5) * math.tan(0.5 * theta)
+    assert np.allclose(t_in, -far * d1) and np.allclose(t_out, far * d2)

@@ -166,6 +166,40 @@ def test_a_bend_whose_radius_no_reading_pins_is_not_measured_nor_its_straights(t
     assert len(reason) == 1 and "its fillet fits a range of radii equally" in reason.pop()
     assert got[7]["radius_mm"] is None and got[7]["radius_se_mm"] is None
     assert got[7]["inner_width_mm"] is not None  # its section is still measured
+    _within_bounds_or_unmeasured(got, els)
+
+
+@pytest.mark.parametrize(
+    "wire_name, seed",
+    [("4.50x2.36", 422), ("5.00x2.00", 404)],
+)
+def test_the_3d_parts_shallow_bend_and_its_straights_are_within_bounds_or_not_measured(
+    tmp_path, wire_name, seed
+):
+    """The 3-D part, plant_fmu.scanning's realistic scans where bend 4 (30 deg, R 3, across the
+    narrow side, one face of its plane seen) read worst: at 4.50 x 2.36 seed 422 its fillet is
+    unpinned and its one face read 2.40 mm over a short arc (0.60 off); at 5.00 x 2.00 seed 404
+    its fillet read 3.93 mm and its straights, ending at that fillet's tangent points, 0.25 mm
+    short. Every figure within issue 9's bounds (angle 0.05 deg, radius 0.1 mm, length 0.15
+    mm) or not measured, and only bend 4 and its straights may be unmeasured."""
+    from plant_fmu import scanning
+
+    els = accuracy.CASES["spatial_4bend"][0]
+    wire = {
+        "4.50x2.36": {"width_mm": 4.5, "height_mm": 2.36, "edge_radius_mm": 0.7},
+        "5.00x2.00": {"width_mm": 5.0, "height_mm": 2.0, "edge_radius_mm": 0.6},
+    }[wire_name] | {"coating_mm": 0.1}
+    result, _ = scanning.scan_result(els, wire, seed=seed, name="realistic")
+    a = analyze_file(scanner.write_scan(result, tmp_path / "part.stl"), wire=wire)
+    got = a.elements  # the longer end leg (50 mm) first, as the design
+    assert [e["kind"] for e in got] == [e["kind"] for e in els]
+    assert {i for i, e in enumerate(got) if e.get("unmeasured")} <= {6, 7, 8}
+    _within_bounds_or_unmeasured(got, els)
+
+
+def _within_bounds_or_unmeasured(got: list, els: list) -> None:
+    """Every measured figure of got within issue 9's bounds of the design els (angle 0.05 deg,
+    radius 0.1 mm, length 0.15 mm); a None is not measured."""
     for m, d in zip(got, els):
         if d["kind"] == "B":
             assert abs(m["angle_deg"] - d["angle_deg"]) < 0.05, (m, d)
