@@ -10,7 +10,8 @@ of invalid ones bridged by a cubic tangent to the course on both sides. All leng
 from __future__ import annotations
 
 import numpy as np
-from scipy.signal import savgol_filter
+
+from geometry.smoothing import savgol
 
 #: a gap of invalid cuts up to this long is bridged by a cubic, a longer one by the last course
 #: (8 mm kept a tight bend's 9 mm gap on the box passes' course, 0.7 to 0.9 mm off the wire)
@@ -82,7 +83,7 @@ def on_course(centers: np.ndarray, valid: np.ndarray, spacing_mm: float) -> np.n
     if len(iv) > 15:
         # cubic over ~1.5 mm: follows arcs and their ends to ~0.01 mm
         win = min(max(int(round(0.75 / spacing_mm)) * 2 + 1, 5), (len(iv) // 2) * 2 - 1)
-        sm = savgol_filter(centers[iv], win, 3, axis=0, mode="interp")
+        sm = savgol(centers[iv], win, 3)
         dev = np.linalg.norm(centers[iv] - sm, axis=1)
         # (a cubic over more than ~2 mm departs from a tight bend: lenient at coarse spacing)
         lim = max(6.0 * float(np.median(dev)), 0.04 if win * spacing_mm <= 2.0 else 0.3)

@@ -10,7 +10,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.signal import savgol_filter
+
+from geometry.smoothing import savgol
 
 #: smoothing length of the derivatives, mm
 SMOOTH_MM = 1.2
@@ -39,8 +40,8 @@ def derivatives(
     win = max(int(round(smooth_mm / spacing_mm)) * 2 + 1, 5)
     win = min(win, (len(points) // 2) * 2 - 1)
     order = 3 if win > 5 else 2
-    d1 = savgol_filter(points, win, order, deriv=1, delta=spacing_mm, axis=0, mode="interp")
-    d2 = savgol_filter(points, win, order, deriv=2, delta=spacing_mm, axis=0, mode="interp")
+    d1 = savgol(points, win, order, deriv=1, delta=spacing_mm)
+    d2 = savgol(points, win, order, deriv=2, delta=spacing_mm)
     sp = np.linalg.norm(d1, axis=1, keepdims=True)
     t = d1 / sp
     k = (d2 - np.sum(d2 * t, axis=1, keepdims=True) * t) / sp**2

@@ -17,7 +17,6 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.signal import savgol_filter
 from scipy.spatial import cKDTree
 
 from geometry.bend_axes import quarter_turns, section_angles
@@ -42,6 +41,7 @@ from geometry.section import (
     to_section_frame,
     toward_unseen,
 )
+from geometry.smoothing import savgol
 from geometry.spikes import spike_free_boxes
 
 Section = tuple[float, float, float]
@@ -188,7 +188,7 @@ def box_pass(c: Cuts, carry: Carry, name: str) -> Carry:
     if len(iv) > 9:
         # box centers are coarse: a quadratic over ~4 mm keeps arcs and calms the noise
         win = min(max(int(round(2.0 / c.spacing_mm)) * 2 + 1, 5), (len(iv) // 2) * 2 - 1)
-        centers[iv] = savgol_filter(centers[iv], win, 2, axis=0, mode="interp")
+        centers[iv] = savgol(centers[iv], win, 2)
     vc = fill_gaps(c.samples, centers, valid)
     reach = math.hypot(hw0, hh0) + 0.5
     poly = np.concatenate(

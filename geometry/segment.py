@@ -11,9 +11,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import savgol_filter
 
 from geometry.centerline import WireCenterline
+from geometry.smoothing import savgol
 
 KAPPA_FLOOR = 0.015  # 1/mm: below this no bend (rho > 67 mm)
 KAPPA_REL = 0.12  # of the global curvature maximum
@@ -164,7 +164,7 @@ def torsion_ramp(s_mm: np.ndarray, theta_deg: np.ndarray) -> tuple[float, float,
     spacing = float(np.median(np.diff(s_mm)))
     win = max(int(round(1.0 / spacing)) * 2 + 1, 5)
     win = min(win, (m // 2) * 2 - 1)
-    rate = savgol_filter(theta_deg, win, 2, deriv=1, delta=spacing)
+    rate = savgol(theta_deg, win, 2, deriv=1, delta=spacing)
     total = float(
         np.median(theta_deg[-max(m // 10, 3) :]) - np.median(theta_deg[: max(m // 10, 3)])
     )

@@ -73,9 +73,9 @@ class Match:
 
 def section_keys() -> tuple[str, ...]:
     """A bend's section as bent, as the geometry model reports it (a quantity it did not
-    measure: None, JSON null). Imported when asked: geometry.bent_section brings scipy.signal
-    (a second or more of start-up), which a process that reads no scan (``init``, ``status``,
-    the CLI's checks) does without."""
+    measure: None, JSON null). Imported when asked: geometry.bent_section brings the geometry
+    model and scipy (0.7 s or more of start-up), which a process that reads no scan (``init``,
+    ``status``, the CLI's checks) does without."""
     from geometry.bent_section import SECTION_KEYS
 
     return (*SECTION_KEYS, "section_coverage")
