@@ -156,6 +156,13 @@ def face_radius(
 
 #: width of the bins of the edge arcs by the angle about their centers in the section, deg
 ANGLE_BIN_DEG = 6.0
+#: bins per edge arc; a face's bins: its flat, then its two edge arcs'
+N_EDGE_BINS = int(round(90.0 / ANGLE_BIN_DEG))
+
+
+def _flat_bin(face: int) -> int:
+    """The bin of face's flat (0 the inner, 1 the outer face), :func:`_face_bins`."""
+    return face * (1 + 2 * N_EDGE_BINS)
 
 
 def _face_bins(
@@ -173,7 +180,7 @@ def _face_bins(
     about radius r0 mm) and of its two edge arcs: each in a bin (col (m,) int, -1: none) with
     its section's normal (normal (m, 2): outward in (r, z)); r, z (m,) mm the points' radius
     about the fillet's axis and their coordinate across the bending plane. The flat (|z| <
-    flat_half_mm - 0.15, bin 2 * face * (1 + 2 n_edge)) finds the face's radius first (its
+    flat_half_mm - 0.15, bin :func:`_flat_bin`) finds the face's radius first (its
     median); the edge arcs' bins are ANGLE_BIN_DEG of the angle about their centers, the flat's
     end at 0. In place."""
     off = sign * (r - r0)  # outward of the face positive
@@ -181,8 +188,7 @@ def _face_bins(
     if flat.sum() >= MIN_FLAT_POINTS:
         r0 = float(np.median(r[flat]))
         off = sign * (r - r0)
-    n_edge = int(round(90.0 / ANGLE_BIN_DEG))
-    base = face * (1 + 2 * n_edge)
+    base = _flat_bin(face)
     flat = (np.abs(z) < flat_half_mm - 0.15) & (np.abs(off) < BAND_MM) & (col < 0)
     col[flat], normal[flat] = base, (sign, 0.0)
     # the edge arcs about their centers r_e inside the face, at the flat's ends
@@ -195,9 +201,9 @@ def _face_bins(
         & (alpha < 90.0)
         & (np.abs(np.hypot(dr, np.maximum(dz, 0.0)) - edge_radius_mm) < BAND_MM)
     )
-    k = np.clip(alpha / ANGLE_BIN_DEG, 0, n_edge - 1).astype(int)
+    k = np.clip(alpha / ANGLE_BIN_DEG, 0, N_EDGE_BINS - 1).astype(int)
     a = np.radians((k + 0.5) * ANGLE_BIN_DEG)
-    col[edge] = (base + 1 + k + n_edge * (z > 0))[edge]
+    col[edge] = (base + 1 + k + N_EDGE_BINS * (z > 0))[edge]
     normal[edge] = np.stack([sign * np.cos(a), np.sign(z) * np.sin(a)], 1)[edge]
 
 
@@ -211,8 +217,7 @@ def _revolution_fit(
     Every bin lies at one distance along its normal (eliminated); Gauss-Newton moves the axis
     (its steps bounded), residuals beyond CLIP_SD robust standard deviations left out; {}
     where the axis runs off."""
-    n_edge = int(round(90.0 / ANGLE_BIN_DEG))
-    flats = {k: col == k * (1 + 2 * n_edge) for k in (0, 1)}
+    flats = {k: col == _flat_bin(k) for k in (0, 1)}
     flats = {k: f for k, f in flats.items() if f.sum() >= MIN_FLAT_POINTS}
     if not flats:
         return {}
