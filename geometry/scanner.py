@@ -15,7 +15,7 @@ import numpy as np
 
 from geometry import views as views_mod
 from geometry.frames import unit
-from geometry.sweep import DEFAULT_CHORD_TOL_MM, sweep_mesh
+from geometry.resizing import bisect_to, face_label, resize
 
 
 @dataclass
@@ -39,106 +39,6 @@ class ScanResult:
     @property
     def is_point_cloud(self) -> bool:
         return self.mesh is None
-
-
-def _face_label(mesh) -> np.ndarray:
-    lab = mesh.metadata.get("synth", {}).get("face_label") if mesh.metadata else None
-    if lab is not None and len(lab) == len(mesh.faces):
-        return np.asarray(lab, np.int8)
-    return np.zeros(len(mesh.faces), np.int8)
-
-
-def bisect_to(
-    vertices: np.ndarray,
-    faces: np.ndarray,
-    target_faces: int,
-    labels: np.ndarray | None = None,
-    max_passes: int = 40,
-):
-    """Refine a triangle mesh to ~target_faces by conforming longest-edge bisection.
-
-    vertices (n, 3) float, faces (m, 3) int, labels (m,) per face (inherited by the halves).
-    In each pass the edges that are the longest edge of every face beside them are split at
-    their midpoints (both neighbours at once, so no T-junctions: a watertight mesh stays
-    watertight, orientation is kept). Returns (vertices, faces, labels).
-    """
-    v = np.asarray(vertices, float)
-    f = np.asarray(faces, np.int64)
-    lab = np.zeros(len(f), np.int8) if labels is None else np.asarray(labels, np.int8)
-    for _ in range(max_passes):
-        need = target_faces - len(f)
-        if need < 2:
-            break
-        # edge k of a face is opposite vertex k: (f[k+1], f[k+2])
-        e = np.stack([f[:, [1, 2]], f[:, [2, 0]], f[:, [0, 1]]], axis=1)  # (m, 3, 2)
-        length = np.linalg.norm(v[e[..., 0]] - v[e[..., 1]], axis=-1)  # (m, 3)
-        longest = np.argmax(length, axis=1)
-        key = np.sort(e.reshape(-1, 2), axis=1)
-        uniq, inv = np.unique(key, axis=0, return_inverse=True)
-        inv = inv.reshape(-1, 3)
-        adjacent = np.bincount(inv.ravel(), minlength=len(uniq))
-        chosen_edge = inv[np.arange(len(f)), longest]
-        votes = np.bincount(chosen_edge, minlength=len(uniq))
-        ok = (votes == adjacent) & (votes > 0)
-        cand = np.flatnonzero(ok)
-        if len(cand) == 0:
-            break
-        # each split adds (faces beside it) triangles; split the longest first, up to the need
-        elen = np.linalg.norm(v[uniq[cand, 0]] - v[uniq[cand, 1]], axis=1)
-        cand = cand[np.argsort(-elen, kind="stable")]
-        cum = np.cumsum(adjacent[cand])
-        cand = cand[: max(1, int(np.searchsorted(cum, need, side="right")))]
-        new_id = np.full(len(uniq), -1, np.int64)
-        new_id[cand] = len(v) + np.arange(len(cand))
-        v = np.concatenate([v, 0.5 * (v[uniq[cand, 0]] + v[uniq[cand, 1]])])
-        fi = np.flatnonzero(new_id[chosen_edge] >= 0)
-        k = longest[fi]
-        a = f[fi, k]
-        b = f[fi, (k + 1) % 3]
-        c = f[fi, (k + 2) % 3]
-        mid = new_id[chosen_edge[fi]]
-        keep = np.ones(len(f), bool)
-        keep[fi] = False
-        f = np.concatenate([f[keep], np.stack([a, b, mid], 1), np.stack([a, mid, c], 1)])
-        lab = np.concatenate([lab[keep], lab[fi], lab[fi]])
-    return v, f, lab
-
-
-def _resize(mesh, target_triangles: int, rng: np.random.Generator):
-    """Mesh with ~target_triangles faces and its face labels (see :func:`scan`)."""
-    import trimesh
-
-    meta = mesh.metadata.get("synth") if mesh.metadata else None
-    if meta is not None:
-        # our own sweep: re-sweep at the requested density (exact surface) if it is untouched
-        again = sweep_mesh(
-            meta["elements"],
-            meta["wire_mm"],
-            target_triangles=target_triangles,
-            section_segments_per_corner=meta.get("section_segments_per_corner", 8),
-            chord_tol_mm=meta.get("chord_tol_mm", DEFAULT_CHORD_TOL_MM),
-            equal_area_corners=meta.get("equal_area_corners", True),
-            bend_segments=meta.get("bend_segments"),
-            section_map=meta.get("section_map"),
-        )
-        if np.allclose(again.bounds, mesh.bounds, atol=1e-6):
-            return again, _face_label(again)
-    labels = _face_label(mesh)
-    if len(mesh.faces) < target_triangles:
-        v, f, lab = bisect_to(mesh.vertices, mesh.faces, target_triangles, labels)
-        return trimesh.Trimesh(v, f, process=False, validate=False), lab
-    if len(mesh.faces) > 1.02 * target_triangles:
-        import open3d as o3d
-        from scipy.spatial import cKDTree
-
-        om = o3d.geometry.TriangleMesh(
-            o3d.utility.Vector3dVector(mesh.vertices), o3d.utility.Vector3iVector(mesh.faces)
-        )
-        om = om.simplify_quadric_decimation(int(target_triangles))
-        out = trimesh.Trimesh(np.asarray(om.vertices), np.asarray(om.triangles), process=False)
-        _, near = cKDTree(mesh.triangles_center).query(out.triangles_center)
-        return out, labels[near]
-    return mesh, labels
 
 
 def _random_rotation(rng: np.random.Generator) -> np.ndarray:
@@ -206,13 +106,16 @@ def _fragments(
 @dataclass
 class _Surface:
     """The mesh being scanned: vertices (v, 3) mm and their normals, faces (f, 3) int and their
-    normals, face labels (f,) int8 (0 side, 1 start cap, 2 end cap, 3 fragment)."""
+    normals, face labels (f,) int8 (0 side, 1 start cap, 2 end cap, 3 fragment), and the share
+    of the noise each vertex carries (v,) or None for all of it (a decimated mesh's vertex stands
+    for many measured points: :func:`decimated_noise_scale`)."""
 
     v: np.ndarray
     vn: np.ndarray
     f: np.ndarray
     fn: np.ndarray
     labels: np.ndarray
+    noise_scale: np.ndarray | None = None
 
 
 def _add_fragments(s: _Surface, count: int, rng: np.random.Generator) -> int:
@@ -228,6 +131,8 @@ def _add_fragments(s: _Surface, count: int, rng: np.random.Generator) -> int:
     s.f = np.concatenate([s.f, ff + n_v])
     s.fn = np.concatenate([s.fn, blob.face_normals])
     s.labels = np.concatenate([s.labels, np.full(len(ff), 3, np.int8)])
+    if s.noise_scale is not None:
+        s.noise_scale = np.concatenate([s.noise_scale, np.ones(len(fv))])
     return len(ff)
 
 
@@ -306,7 +211,8 @@ def scan(
     5. ``views`` > 0: the part lies on a table and is seen from that many positions above it
        (:mod:`geometry.views`, ray casting): what no view sees is not in the scan (table=False:
        every other view from below, a part held in a fixture); 0: seen from all around.
-    6. Noise: meshes get N(0, sigma_mm) along the vertex normals (of the closed mesh); point
+    6. Noise: meshes get N(0, sigma_mm) along the vertex normals (of the closed mesh; a
+       decimated mesh's vertex sigma_mm / sqrt(the dense vertices it stands for)); point
        clouds get ``n_points`` area-weighted surface samples (those no view sees dropped) moved
        N(0, sigma_mm) along their face normal. ``spikes`` samples are thrown 0.3..2 mm along
        their normal; with ``seam_mm`` every view but the first carries a registration error of
@@ -356,16 +262,18 @@ def scan(
 def _surface(mesh, target_triangles: int | None, fragments: int, rng: np.random.Generator):
     """Steps 1-2: the mesh to scan (resized, fragments beside it) as a :class:`_Surface`, and
     the scan's info so far."""
+    noise_scale = None
     if target_triangles:
-        mesh, labels = _resize(mesh, int(target_triangles), rng)
+        mesh, labels, noise_scale = resize(mesh, int(target_triangles))
     else:
-        labels = _face_label(mesh)
+        labels = face_label(mesh)
     s = _Surface(
         v=np.asarray(mesh.vertices, float),
         vn=np.asarray(mesh.vertex_normals, float),
         f=np.asarray(mesh.faces, np.int64),
         fn=np.asarray(mesh.face_normals, float),
         labels=labels,
+        noise_scale=noise_scale,
     )
     info: dict[str, Any] = {}
     if fragments:
@@ -413,10 +321,19 @@ class _Artifacts:
 
 
 def _finish_samples(
-    pts: np.ndarray, nrm: np.ndarray, view_of: np.ndarray, a: _Artifacts, rng: np.random.Generator
+    pts: np.ndarray,
+    nrm: np.ndarray,
+    view_of: np.ndarray,
+    a: _Artifacts,
+    rng: np.random.Generator,
+    noise_scale: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Noise along the normals, spikes, and each view's registration error on samples (k, 3)."""
-    pts = pts + rng.normal(0.0, a.sigma_mm, size=len(pts))[:, None] * nrm
+    """Noise along the normals (times noise_scale (k,) if given), spikes, and each view's
+    registration error on samples (k, 3)."""
+    noise = rng.normal(0.0, a.sigma_mm, size=len(pts))
+    if noise_scale is not None:
+        noise = noise * noise_scale
+    pts = pts + noise[:, None] * nrm
     if a.spikes:
         idx, length = views_mod.spike_offsets(len(pts), a.spikes, rng)
         pts[idx] += length[:, None] * nrm[idx]
@@ -450,14 +367,16 @@ def _noisy_mesh(
     s: _Surface, keep: np.ndarray, a: _Artifacts, rng: np.random.Generator
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The kept faces with the artifacts of step 6 on their vertices (a vertex carries the view
-    of a face it belongs to), unused vertices dropped: (vertices (v, 3) mm, faces (f, 3) int,
+    of a face it belongs to, a decimated mesh's vertex its share of the noise), unused vertices
+    dropped: (vertices (v, 3) mm, faces (f, 3) int,
     face labels (f,))."""
     f = s.f[keep]
     used = np.zeros(len(s.v), bool)
     used[f.ravel()] = True
     view_of = np.zeros(len(s.v), int)
     view_of[f.ravel()] = np.repeat(a.sight.face_view[keep], 3)
-    v = _finish_samples(s.v[used], s.vn[used], view_of[used], a, rng)
+    scale = None if s.noise_scale is None else s.noise_scale[used]
+    v = _finish_samples(s.v[used], s.vn[used], view_of[used], a, rng, scale)
     remap = np.cumsum(used) - 1
     return v, remap[f], s.labels[keep]
 

@@ -47,7 +47,7 @@ def test_combined_artifacts_within_bounds(tmp_path, case, cloud, seed):
     "artifact, case, cloud",
     [("keystone", "spatial_4bend", False), ("one-sided", "paper_3x60", True),
      ("stripped", "spatial_4bend", True), ("spikes", "paper_3x60", False),
-     ("seams", "spatial_4bend", False), ("adaptive", "paper_3x60", False)],
+     ("seams", "spatial_4bend", False), ("adaptive", "spatial_4bend", False)],
 )  # fmt: skip
 def test_each_artifact_alone_within_bounds(tmp_path, artifact, case, cloud):
     _, err = _score(tmp_path, case, artifact, cloud, seed=5)

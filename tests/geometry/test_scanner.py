@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from geomkit import PAPER, SPATIAL, WIRE_MM
 
-from geometry import scanner, sweep
+from geometry import resizing, scanner, sweep
 
 
 @pytest.fixture(scope="module")
@@ -179,6 +179,36 @@ def test_target_triangles(spatial_mesh):
     assert abs(len(r.mesh.faces) - 200_000) <= 2
     assert r.mesh.is_watertight and r.mesh.is_winding_consistent
     assert r.mesh.volume == pytest.approx(spatial_mesh.volume, rel=1e-9)
+
+
+def test_decimated_vertex_noise_is_that_of_the_points_it_stands_for():
+    # a flat 4 x 2 mm rectangle in two triangles: each corner's share is a third of its faces'
+    # area; over a dense mesh of 0.1 mm^2 per vertex it stands for that many measured points
+    v = np.array([[0.0, 0, 0], [4, 0, 0], [4, 2, 0], [0, 2, 0]])
+    f = np.array([[0, 1, 2], [0, 2, 3]])
+    share = np.array([8 / 3, 4 / 3, 8 / 3, 4 / 3])
+    assert resizing.decimated_noise_scale(v, f, 0.1) == pytest.approx(1 / np.sqrt(share / 0.1))
+    # never more than one point's noise, however small a vertex's share
+    assert resizing.decimated_noise_scale(v, f, 100.0) == pytest.approx(np.ones(4))
+
+
+def test_a_decimated_scan_carries_its_vertices_share_of_the_noise():
+    import trimesh
+
+    fine = sweep.sweep_mesh(SPATIAL, WIRE_MM, target_triangles=120_000)
+    plain = trimesh.Trimesh(fine.vertices, fine.faces, process=False)  # decimated, not re-swept
+    kw = dict(seed=5, target_triangles=20_000, holes=0, partial_end_faces=False)
+    clean = scanner.scan(plain, sigma_mm=0.0, random_pose=False, **kw).mesh
+    noisy = scanner.scan(plain, sigma_mm=0.01, random_pose=False, **kw).mesh
+    along = np.einsum("ij,ij->i", noisy.vertices - clean.vertices, clean.vertex_normals)
+    scale = resizing.decimated_noise_scale(
+        clean.vertices, clean.faces, fine.area / len(fine.vertices)
+    )
+    # the straights' big faces stand for tens of dense vertices: their noise is sigma / sqrt(k)
+    coarse = scale < 0.3
+    assert coarse.sum() > 100
+    assert np.std(along[coarse]) < 0.004
+    assert np.std(along / scale) == pytest.approx(0.01, rel=0.05)
 
 
 @pytest.mark.parametrize(
