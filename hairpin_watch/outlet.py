@@ -72,11 +72,11 @@ def outlet_status(config: CellConfig) -> dict[str, Any] | None:
     acknowledged, refused), the last acknowledged job and ``waiting``: the oldest queued job
     (job_order_id, queued_at, attempts, error: why the last attempt failed) or None; None
     without ``[opcua]``."""
-    from hairpin_watch.opcua_handoff import OPCUA_DIR, RECORD_FILE, HandoffRecord, read_status
-
     endpoint = config.opcua["endpoint"]
     if not endpoint:
-        return None
+        return None  # before the import: a cell without OPC UA does not load asyncua (0.9 s)
+    from hairpin_watch.opcua_handoff import OPCUA_DIR, RECORD_FILE, HandoffRecord, read_status
+
     path = Path(config.cell_dir) / OPCUA_DIR / RECORD_FILE
     if not path.exists():
         return {"endpoint": endpoint, "counts": None, "last_acknowledged": None, "waiting": None}

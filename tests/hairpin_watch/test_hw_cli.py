@@ -79,6 +79,19 @@ def test_init_watch_once_status(tmp_path):
     assert "run 0 issued" in log and "rejected junk.obj" in log
 
 
+def test_status_of_a_cell_without_opc_ua_does_not_load_the_opc_ua_stack(tmp_path):
+    # an engineer's `status` is a quick look: asyncua alone took 0.9 s to import
+    cell = make_cell(tmp_path)
+    code = (
+        "import sys; from hairpin_watch.cli import main; rc = main(['status', sys.argv[1]]); "
+        "print('asyncua loaded' if 'asyncua' in sys.modules else 'no asyncua', rc)"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code, str(cell)], capture_output=True, text=True, cwd=str(REPO)
+    )
+    assert done.stdout.strip().endswith("no asyncua 0"), done.stdout + done.stderr
+
+
 def test_watch_refuses_programs_the_journal_does_not_know(tmp_path):
     cell = make_cell(tmp_path)
     (cell / "params" / "next.json").write_text("{}")
