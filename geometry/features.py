@@ -135,46 +135,53 @@ def _fillet_cost(
     pts2: np.ndarray, p2: np.ndarray, u2: np.ndarray, rho_of: Any, shifted: bool
 ) -> Any:
     """The truncated quadratic cost (mm^2) of the fillet at tangent point s1 for the points
-    pts2 (m, 2) mm (see :func:`fillet_fit`), as a function of s1."""
+    pts2 (m, 2) mm (see :func:`fillet_fit`), as a function of s1: a float, or an array (g,) of
+    tangent points whose costs (g,) come in one batch, each the same float as alone."""
     n2 = np.array([-u2[1], u2[0]])
+    p = pts2
+    beyond = -((p - p2) @ n2)  # offsets from line 2, whatever s1
 
-    def cost(s1: float) -> float:
+    def costs(s1: np.ndarray) -> np.ndarray:
         rho = rho_of(s1)
-        if not (rho > 0.05):
-            return 1e9
-        c = np.array([s1, rho])
-        t2 = c - rho * n2
-        p = pts2
-        before = p[:, 0] <= s1
-        past2 = (p - t2) @ u2
+        c = np.stack([s1, rho], axis=1)  # (g, 2)
+        t2 = c - rho[:, None] * n2
+        before = p[:, 0] <= s1[:, None]
+        past2 = (p - t2[:, None, :]) @ u2
         after = past2 >= 0.0
-        # signed offsets from the fillet, outward (away from its center) positive
-        off = np.where(
-            before, -p[:, 1], np.where(after, -((p - p2) @ n2), np.linalg.norm(p - c, axis=1) - rho)
-        )
+        # signed offsets (g, m) from the fillet, outward (away from its center) positive
+        radial = np.linalg.norm(p - c[:, None, :], axis=-1) - rho[:, None]
+        off = np.where(before, -p[:, 1], np.where(after, beyond, radial))
         if shifted:  # the share of the arc's shift each point carries
             carry = np.where(
                 before,
-                np.clip(1.0 - (s1 - p[:, 0]) / BLEND_MM, 0.0, 1.0),
+                np.clip(1.0 - (s1[:, None] - p[:, 0]) / BLEND_MM, 0.0, 1.0),
                 np.where(after, np.clip(1.0 - past2 / BLEND_MM, 0.0, 1.0), 1.0),
             )
-            off = off - _arc_shift(off, carry) * carry
-        return float(np.sum(np.minimum(np.abs(off), 0.2) ** 2))
+            off = off - _arc_shift(off, carry)[:, None] * carry
+        out = np.sum(np.minimum(np.abs(off), 0.2) ** 2, axis=1)
+        return np.where(rho > 0.05, out, 1e9)
+
+    def cost(s1: float | np.ndarray) -> float | np.ndarray:
+        if np.ndim(s1):
+            return costs(np.asarray(s1, dtype=float))
+        return float(costs(np.array([s1], dtype=float))[0])
 
     return cost
 
 
 def _minimize_s1(cost: Any, pts2: np.ndarray, rho_of: Any) -> tuple[float, float]:
-    """The tangent point s1 (mm) where rho is positive and below 300 mm that minimizes cost,
-    searched on a grid, then refined; returns (s1, its cost)."""
+    """The tangent point s1 (mm) where rho is positive and below 300 mm that minimizes cost
+    (a batched cost: :func:`_fillet_cost`), searched on a grid, then refined; returns (s1, its
+    cost)."""
     lo_x, hi_x = float(pts2[:, 0].min()) - 20.0, float(pts2[:, 0].max()) + 20.0
     grid = np.linspace(lo_x, hi_x, 60)
     for _ in range(2):  # coarse, then finer around the best
-        vals = np.array([cost(g) if 0.05 < rho_of(g) < 300.0 else 1e9 for g in grid])
+        rho = rho_of(grid)
+        vals = np.where((0.05 < rho) & (rho < 300.0), cost(grid), 1e9)
         k = int(np.argmin(vals))
         lo, hi = grid[max(k - 2, 0)], grid[min(k + 2, len(grid) - 1)]
         grid = np.linspace(lo, hi, 20)
-    k = int(np.argmin([cost(g) for g in grid]))
+    k = int(np.argmin(cost(grid)))
     lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
     res = minimize_scalar(cost, bounds=(lo, hi), method="bounded", options={"xatol": 1e-6})
     s1 = float(res.x)
@@ -189,17 +196,17 @@ BLEND_MM = 1.0
 SHIFT_GAIN = 9.0
 
 
-def _arc_shift(off: np.ndarray, carry: np.ndarray) -> float:
-    """The radial offset (mm, outward) of the arc from the fillet's circle that fits the points'
-    signed offsets off (k,) mm, each carrying carry (k,) of it: a bend's section thins in its
-    plane and, seen from one side, its center moves by half of that across the arc (fading
-    into the straights), not along the lines; a fillet held tangent to the lines would turn that
-    step into a radius change many times larger."""
+def _arc_shift(off: np.ndarray, carry: np.ndarray) -> np.ndarray:
+    """The radial offsets (g,) mm, outward, of the arc from the fillet's circle that fit the
+    points' signed offsets off (g, k) mm, each carrying carry (g, k) of it (one row per tangent
+    point): a bend's section thins in its plane and, seen from one side, its center moves by
+    half of that across the arc (fading into the straights), not along the lines; a fillet held
+    tangent to the lines would turn that step into a radius change many times larger."""
     clipped = np.clip(off, -0.2, 0.2)
-    den = float(np.sum(carry * carry))
-    if den < 1.0:
-        return 0.0
-    return float(np.clip(np.sum(carry * clipped) / den, -ARC_SHIFT_MAX_MM, ARC_SHIFT_MAX_MM))
+    den = np.sum(carry * carry, axis=1)
+    few = den < 1.0  # too little of the arc to say
+    mean = np.sum(carry * clipped, axis=1) / np.where(few, 1.0, den)
+    return np.where(few, 0.0, np.clip(mean, -ARC_SHIFT_MAX_MM, ARC_SHIFT_MAX_MM))
 
 
 #: a bend's centerline counts as placed from one face when this share of its stations sees one

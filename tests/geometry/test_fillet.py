@@ -67,3 +67,25 @@ def test_an_unshifted_fillet_reads_the_same_either_way():
     held = fillet_fit(pts, p2, u2)[1]
     free = fillet_fit(pts, p2, u2, shifted=True)[1]
     assert abs(held - 5.28) < 0.03 and abs(free - 5.28) < 0.05
+
+
+@pytest.mark.parametrize("shifted", [False, True])
+def test_the_grid_of_tangent_points_costs_in_one_batch_what_each_costs_alone(shifted):
+    """The fillet's grid search costs its tangent points in one batch (_minimize_s1): each
+    cost is the float the point costs alone, so the search picks the same tangent point."""
+    from geometry.features import _fillet_cost
+
+    pts, p2, u2 = _stepped_fillet(40.0, 4.8, 0.015)
+    pts = pts + np.random.default_rng(5).normal(0.0, 0.004, pts.shape)
+    n2 = np.array([-u2[1], u2[0]])
+
+    def rho_of(s1):
+        return (n2[0] * s1 - float(n2 @ p2)) / (1.0 - n2[1])
+
+    cost = _fillet_cost(pts, p2, u2, rho_of, shifted)
+    # from no positive radius (cost 1e9), through the minimum, to far past the arc
+    grid = np.linspace(-25.0, 30.0, 233)
+    batch = cost(grid)
+    alone = [cost(float(s1)) for s1 in grid]
+    assert batch.tolist() == alone
+    assert np.sum(batch == 1e9) > 10 and np.sum(batch < 1e9) > 100
