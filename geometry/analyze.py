@@ -30,8 +30,9 @@ the same way (its section stays). A scan from one side (the face on the table ne
 needs the nominal wire for the dimension it never shows whole.
 
 Direction: a scan does not say which end is first. The traversal starts at the end of the
-longer end leg (ties within 0.5 mm: at the end point with the smaller x, then y, then z);
-``reverse=True`` gives the other direction (the element list reversed, same values).
+longer end leg (ties within 0.5 mm: at the end point with the smaller x, then y, then z;
+:mod:`geometry.direction`); ``reverse=True`` gives the other direction (the element list
+reversed, same values).
 
 Errors: a file that is no readable scan, or a scan that is no hairpin (a cube, a plate, a round
 wire, two wires, metres, too few points, too short), raises ScanError with a one-line reason from
@@ -51,6 +52,7 @@ import numpy as np
 from geometry import io, readers
 from geometry.bent_section import SECTION_KEYS
 from geometry.centerline import WireCenterline, centerline_from_points
+from geometry.direction import length_mm, oriented_elements
 from geometry.elements import Bend, Element, bends
 from geometry.errors import ScanError
 from geometry.face_radius import MAX_RADIUS_SE_MM
@@ -131,21 +133,6 @@ def _clean(e: Element) -> dict[str, Any]:
     return out
 
 
-def _length_mm(e: Element) -> float:
-    """A straight's or a torsion's length, mm; 0 for a bend (and for a length the coverage
-    contract left unmeasured, which comes after every use of this)."""
-    return 0.0 if e["kind"] == "B" else (e["length_mm"] or 0.0)
-
-
-def _orient(cl: WireCenterline, elems_fwd: list[Element]) -> bool:
-    """True when the canonical direction is the reverse of the centerline's order."""
-    first, last = _length_mm(elems_fwd[0]), _length_mm(elems_fwd[-1])
-    if abs(first - last) > 0.5:
-        return last > first
-    a, b = np.round(cl.points_mm[0], 1), np.round(cl.points_mm[-1], 1)
-    return tuple(b) < tuple(a)
-
-
 def _elements_of(cl: WireCenterline, points: np.ndarray) -> tuple[list[Element], list[int]]:
     """The design elements along the centerline's direction, the curvature's segmentation
     corrected by what the elements show (:func:`_merged`, up to MERGE_ROUNDS times), and per
@@ -200,7 +187,7 @@ def _merged(regs: list[Region], elems: list[Element]) -> list[Region] | None:
         return out
     bend_el = [i for i, e in enumerate(elems) if e["kind"] == "B"]
     for k in range(len(bend_el) - 1):
-        between = sum(_length_mm(e) for e in elems[bend_el[k] + 1 : bend_el[k + 1]])
+        between = sum(length_mm(e) for e in elems[bend_el[k] + 1 : bend_el[k + 1]])
         slight = min(abs(turns[k]["angle_deg"]), abs(turns[k + 1]["angle_deg"])) < JOIN_DEG
         if between < 0.0 or (between < JOIN_MM and slight):
             i, j = bend_at[k], bend_at[k + 1]
@@ -241,10 +228,7 @@ def analyze_points(
     with timed(stages, "checks"):
         _plausible(cl, name, pts)
     with timed(stages, "elements"):
-        elems, line_sections = _elements_of(cl, pts)
-        if _orient(cl, elems) != reverse:
-            cl = cl.reversed()
-            elems, line_sections = _elements_of(cl, pts)
+        cl, elems, line_sections = oriented_elements(cl, lambda c: _elements_of(c, pts), reverse)
         _mirror_free(cl, elems)
         if contract:
             _lines_measured(line_sections, name)
