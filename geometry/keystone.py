@@ -133,35 +133,39 @@ def keystone_distance(
     hw, hh, tx, ty = np.take(np.ascontiguousarray(shape.T), sec, axis=1)
     x, y = q[:, 0], q[:, 1]
     ny, nx = np.sqrt(1.0 + ty * ty), np.sqrt(1.0 + tx * tx)
-    sx, sy = np.where(x >= 0.0, 1.0, -1.0), np.where(y >= 0.0, 1.0, -1.0)
+    inv_ny, inv_nx, right, top = 1.0 / ny, 1.0 / nx, x >= 0.0, y >= 0.0  # (-1 / n = -(1 / n))
     f_flank = (np.abs(x) + ty * y - hw) / ny
     f_flat = (tx * x + np.abs(y) - hh) / nx
     flank = f_flank >= f_flat
     fe = np.where(flank, f_flank, f_flat)  # signed distance to the nearest side's line
-    edge = np.where(flank, 1.0 - sx, 2.0 - sy).astype(np.intp)  # 0 right, 1 top, 2 left, 3 bottom
-    n_edge = np.stack([np.where(flank, sx / ny, tx / nx), np.where(flank, ty / ny, sy / nx)], 1)
-    verts, starts, edges, lengths = _edge_table(shape, r)
-    key = 4 * sec + edge  # edge k runs from corner k - 1 to corner k
-    v_start, t, length = rows.take(starts, key), rows.take(edges, key), np.take(lengths, key)
-    tau = ((q[:, 0] - v_start[:, 0]) * t[:, 0] + (q[:, 1] - v_start[:, 1]) * t[:, 1]) / length
+    # 0 right, 1 top, 2 left, 3 bottom
+    edge = np.where(flank, np.where(right, 0, 2), np.where(top, 1, 3))
+    n_edge = np.empty((len(q), 2))
+    n_edge[:, 0] = np.where(flank, np.where(right, inv_ny, -inv_ny), tx / nx)
+    n_edge[:, 1] = np.where(flank, ty / ny, np.where(top, inv_nx, -inv_nx))
+    verts, table = _edge_table(shape, r)
+    row = rows.take(table, 4 * sec + edge)  # edge k runs from corner k - 1 to corner k
+    tau = ((x - row[:, 0]) * row[:, 2] + (y - row[:, 1]) * row[:, 3]) / (length := row[:, 4])
     before, beyond = tau < 0.0, tau > length
-    corner = np.where(before, (edge + 3) % 4, edge)
+    corner = np.where(before, (edge + 3) & 3, edge)
     in_corner = before | beyond
-    d = q - rows.take(verts, 4 * sec + corner)
+    ic = np.flatnonzero(in_corner)
+    at = 4 * np.take(sec, ic) + np.take(corner, ic)  # the points' corners
+    d = rows.take(q, ic) - rows.take(verts, at)
     dn = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-12)
-    grad = np.where(in_corner[:, None], d / dn[:, None], n_edge)
-    sd = np.where(in_corner, dn - r, fe)
+    grad_ic = d / dn[:, None]
+    grad, sd = n_edge.copy(), fe.copy()
+    grad[ic], sd[ic] = grad_ic, dn - r
     jac = None
     if jacobian:
         jac = np.zeros((5, len(q))).T  # (columns contiguous: the fit takes them as rows)
-        jac[:, 0] = np.where(flank, -1.0 / ny, 0.0)
-        jac[:, 1] = np.where(flank, 0.0, -1.0 / nx)
+        jac[:, 0] = np.where(flank, -inv_ny, 0.0)
+        jac[:, 1] = np.where(flank, 0.0, -inv_nx)
         jac[:, 2] = np.where(flank, 0.0, x / nx - fe * tx / (nx * nx))
         jac[:, 3] = np.where(flank, y / ny - fe * ty / (ny * ny), 0.0)
-        ic = np.flatnonzero(in_corner)
         if len(ic):  # -grad . d(vertex) / d(shape, r), and -1 for r itself
-            dv = rows.take(_vertex_jacobian(shape, r).reshape(-1, 2, 5), 4 * sec[ic] + corner[ic])
-            jac[ic] = -np.einsum("kj,kjp->kp", grad[ic], dv)
+            dv = rows.take(_vertex_jacobian(shape, r).reshape(-1, 2, 5), at)
+            jac[ic] = -np.einsum("kj,kjp->kp", grad_ic, dv)
             jac[ic, 4] -= 1.0
     if not positions:  # a Gauss-Newton step needs none
         return Distance(sd, grad, jac, np.zeros(0, int), np.zeros(0))
@@ -170,16 +174,17 @@ def keystone_distance(
     return Distance(sd, grad, jac, feature, np.clip(along, 0.0, 1.0))
 
 
-def _edge_table(
-    shape: np.ndarray, r: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Per station and edge (row 4 station + edge; edge k runs from corner k - 1 to corner k)
-    of shapes (n, 4): (its end, inner corner k (4 n, 2) mm; its start, corner k - 1 (4 n, 2)
-    mm; the vector from start to end (4 n, 2) mm; its length (4 n,) mm, at least 1e-12)."""
+def _edge_table(shape: np.ndarray, r: float) -> tuple[np.ndarray, np.ndarray]:
+    """Of shapes (n, 4): the inner corners (4 n, 2) mm (row 4 station + corner), and per edge
+    (row 4 station + edge; edge k runs from corner k - 1 to corner k) its start, its vector to
+    its end (mm) and its length (mm, at least 1e-12), (4 n, 5)."""
     verts = inner_vertices(shape, r)
     starts = np.roll(verts, 1, axis=1).reshape(-1, 2)
     edges = verts.reshape(-1, 2) - starts
-    return verts.reshape(-1, 2), starts, edges, np.maximum(np.hypot(*edges.T), 1e-12)
+    table = np.empty((len(starts), 5))
+    table[:, :2], table[:, 2:4] = starts, edges
+    table[:, 4] = np.maximum(np.hypot(*edges.T), 1e-12)
+    return verts.reshape(-1, 2), table
 
 
 def _corner_along(grad: np.ndarray, n_edge: np.ndarray, before: np.ndarray) -> np.ndarray:
