@@ -143,14 +143,16 @@ def _protrusion(x: np.ndarray, y: np.ndarray, gap_mm: float) -> np.ndarray:
     normal (a face oblique to the side, peeled so, lies across it). None when the side rests
     on a face, or on a narrow support at the end of the cut's lateral extent."""
     order = np.argsort(-x, kind="stable")
-    xs, ys = x[order], y[order]
+    down = -x[order]  # (x from the largest down, negated: ascending for searchsorted)
+    xs, ys = -down, y[order]
     lo, hi = float(ys.min()), float(ys.max())
     none = np.zeros(len(x), bool)
-    k = 0
-    while k < len(xs) and xs[0] - xs[k] <= REACH_MM:
-        j = int(np.searchsorted(-xs, -(xs[k] - BAND_MM), side="right"))
+    k, n = 0, len(xs)
+    while k < n and xs[0] - xs[k] <= REACH_MM:
+        j = int(down.searchsorted(-(xs[k] - BAND_MM), side="right"))
         band = ys[k:j]
-        if np.ptp(band) >= WIDE_MM and _run_mm(band, gap_mm) >= WIDE_MM:
+        low, high = band.min(), band.max()
+        if high - low >= WIDE_MM and _run_mm(band, gap_mm) >= WIDE_MM:
             if k == 0 or not _along_normal(xs[:k], ys[:k]):
                 return none
             # and the spike's foot: above the face, in the band, below the spike
@@ -160,7 +162,7 @@ def _protrusion(x: np.ndarray, y: np.ndarray, gap_mm: float) -> np.ndarray:
             out[order[: max(k, 1)]] = True
             out[order[k:j][(xs[k:j] > level + FOOT_MM) & below[k:j]]] = True
             return out
-        if band.min() < lo + INSIDE_MM or band.max() > hi - INSIDE_MM:
+        if low < lo + INSIDE_MM or high > hi - INSIDE_MM:
             return none  # the side's end seen edge-on (a flank, an arc, a strip): no spike
         k = j
     return none
@@ -179,6 +181,8 @@ def _run_mm(y: np.ndarray, gap_mm: float) -> float:
     """The longest stretch (mm) of the lateral positions y (k,) without a gap over gap_mm."""
     ys = np.sort(y)
     breaks = np.flatnonzero(np.diff(ys) > gap_mm)
-    starts = np.r_[0, breaks + 1]
-    ends = np.r_[breaks, len(ys) - 1]
-    return float(np.max(ys[ends] - ys[starts]))
+    if len(breaks) == 0:
+        return float(ys[-1] - ys[0])
+    starts = np.concatenate(([0], breaks + 1))
+    ends = np.concatenate((breaks, [len(ys) - 1]))
+    return float((ys[ends] - ys[starts]).max())
