@@ -315,7 +315,8 @@ def _covered(elems: list[Element]) -> list[Element]:
     the reason and figure. A bend seen enough whose radius no reading pins (radius_se_mm not
     finite: its fillet fits a range of radii equally and no face was read, or above
     MAX_RADIUS_SE_MM: :mod:`geometry.face_radius`) has its radius (RADIUS_KEYS) and the lengths
-    beside it None the same way; its section stays. A copy."""
+    beside it None the same way; its section stays; so is a length a torsion's unseen end does
+    not pin (:func:`_torsion_ends`). A copy."""
     out = [cast(dict[str, Any], dict(e)) for e in elems]
     k = 0
     for i, e in enumerate(out):
@@ -348,7 +349,23 @@ def _covered(elems: list[Element]) -> list[Element]:
         for j in (i - 1, i + 1):
             if 0 <= j < len(out) and out[j]["kind"] != "B":
                 _unmeasured(out[j], ("length_mm",), reason)  # it ends at the tangent point
+    _torsion_ends(out)
     return cast(list[Element], out)
+
+
+#: a length at a torsion's end with a standard error above this is not measured (issue 9's
+#: bound of the straights), mm
+MAX_LENGTH_SE_MM = 0.15
+
+
+def _torsion_ends(elems: list[dict[str, Any]]) -> None:
+    """A length (a torsion's, a straight's) whose standard error is above MAX_LENGTH_SE_MM (a
+    gap hid a torsion's end: the slope of the ramp seen places it) is None, named. In place."""
+    for e in elems:
+        se = e.get("length_se_mm")
+        if se is not None and se > MAX_LENGTH_SE_MM and e.get("length_mm") is not None:
+            reason = f"a torsion's end unseen: the length's standard error is {se:.2f} mm"
+            _unmeasured(e, ("length_mm",), f"{reason}, {MAX_LENGTH_SE_MM:.2f} mm at most")
 
 
 def _unmeasured(e: dict[str, Any], keys: tuple[str, ...], reason: str) -> None:

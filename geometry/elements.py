@@ -19,12 +19,14 @@ The geometry model adds measured extras to a bend (``centerline_radius_mm``, ``a
 ``face_radius_se_mm``, see :mod:`geometry.face_radius`, and its section as bent: ``inner_width_mm``,
 ``outer_width_mm``, ``section_height_mm``, ``keystone_ratio``, ``inner_width_ratio``,
 ``outer_width_ratio``, ``section_height_ratio``, ``section_coverage``, see
-:mod:`geometry.bent_section`); they are optional (``NotRequired``), and a design file carries
+:mod:`geometry.bent_section`), and to a torsion and a straight that ends at one ``length_se_mm``
+(:func:`geometry.segment.torsion_ramp`); they are optional (``NotRequired``), and a design file carries
 only the required keys (:data:`DESIGN_KEYS`). A measured quantity the scan does not measure (the
 coverage contract, :func:`geometry.analyze._covered`) is None, never a made-up number, and
 named in the element's ``unmeasured`` list with its reason (``{"quantity": key, "reason": ...}``):
 a bend seen too little for its radius and section, and the straights that end at its tangent
-points; a bend's width whose side the scan does not show. A design's values are always numbers.
+points; a bend's width whose side the scan does not show; a torsion's or a straight's length at a
+torsion's end that a gap hid (its standard error over 0.15 mm). A design's values are always numbers.
 
 Elements are plain dicts typed as :class:`typing.TypedDict`, so they are JSON as they stand: files
 and the CLI read and write them with :mod:`json` at the edges, everything in between passes these
@@ -51,6 +53,9 @@ class Unmeasured(TypedDict):
 class Straight(TypedDict):
     kind: Literal["S"]
     length_mm: float | None  # None: a measured straight whose end the scan did not measure
+    # measured extra (the geometry model): the standard error of length_mm where it ends at a
+    # torsion (the ramp's end pinned by the section angles the scan saw)
+    length_se_mm: NotRequired[float]
     unmeasured: NotRequired[list[Unmeasured]]
 
 
@@ -86,7 +91,10 @@ class Bend(TypedDict):
 class Torsion(TypedDict):
     kind: Literal["T"]
     twist_deg: float
-    length_mm: float
+    length_mm: float | None  # None: a measured torsion whose ends the scan did not pin
+    # measured extra (the geometry model): the standard error of length_mm
+    length_se_mm: NotRequired[float]
+    unmeasured: NotRequired[list[Unmeasured]]
 
 
 Element = Straight | Bend | Torsion

@@ -417,7 +417,7 @@ def elements(
         # the twist search window reaches half into the neighbouring bends (their level)
         w0 = arc0 - (0.5 * bend_info[j - 1]["rho"] * bend_info[j - 1]["theta"] if j > 0 else 0.0)
         w1 = arc1 + (0.5 * bend_info[j]["rho"] * bend_info[j]["theta"] if j < nS - 1 else 0.0)
-        out.extend(_straight_elements(cl, start, end, arc0, w0, w1))
+        out.extend(_straight_elements(cl, line, start, end, w0, w1))
         if j < len(bend_info):
             bi = bend_info[j]
             arcs = (_nearest_arc(cl, bi["t_in"]), _nearest_arc(cl, bi["t_out"]))
@@ -437,30 +437,46 @@ def elements(
 
 
 def _straight_elements(
-    cl: WireCenterline, start: float, end: float, arc0: float, w0: float, w1: float
+    cl: WireCenterline, line: Line, start: float, end: float, w0: float, w1: float
 ) -> list[Straight | Torsion]:
-    """S (or S, T, S) elements of the straight from line coordinate start to end (mm).
+    """S (or S, T, S) elements of the straight on line from line coordinate start to end (mm).
 
-    arc0: arc position of its start; [w0, w1]: arc window for the twist search. The section
-    angle theta is taken relative to the rotation-minimizing frame, which does not turn about
-    the tangent in straights or bends, so a torsion is a ramp between two levels.
+    [w0, w1]: arc window for the twist search. The section angle theta is taken relative to the
+    rotation-minimizing frame, which does not turn about the tangent in straights or bends, so a
+    torsion is a ramp between two levels; its ends are the centerline's points at the ramp's
+    ends, on the line (the straight's ends are the fillets' tangent points, there too).
     """
     s = cl.arc_mm
     idx = np.flatnonzero((s >= w0) & (s <= w1) & cl.valid)
     if len(idx) >= 12:
         ramp = torsion_ramp(s[idx], np.degrees(cl.theta_rad[idx]))
         if ramp is not None:
-            s0, s1, twist = ramp
-            # arc -> line coordinate (exact on the straight); a torsion stays inside it
-            l0 = min(max(start + (s0 - arc0), start), end)
-            l1 = min(max(start + (s1 - arc0), start), end)
+            # a torsion stays inside its straight
+            l0, l1 = (
+                min(max(_line_coordinate(cl, line, a), start), end)
+                for a in (ramp.s0_mm, ramp.s1_mm)
+            )
             if l1 - l0 < MIN_TORSION_MM:  # a ramp mostly in a bend: its frames, no torsion
                 return [{"kind": "S", "length_mm": end - start}]
+            # each length with the standard error of its torsion's ends (a gap that hides a
+            # ramp's end leaves it to the slope of what the scan saw of the ramp)
             parts: list[Straight | Torsion] = []
             if l0 - start > 0.05:
-                parts.append({"kind": "S", "length_mm": l0 - start})
-            parts.append({"kind": "T", "twist_deg": twist, "length_mm": l1 - l0})
+                parts.append({"kind": "S", "length_mm": l0 - start, "length_se_mm": ramp.s0_se_mm})
+            torsion: Torsion = {
+                "kind": "T",
+                "twist_deg": ramp.twist_deg,
+                "length_mm": l1 - l0,
+                "length_se_mm": ramp.length_se_mm,
+            }
+            parts.append(torsion)
             if end - l1 > 0.05:
-                parts.append({"kind": "S", "length_mm": end - l1})
+                parts.append({"kind": "S", "length_mm": end - l1, "length_se_mm": ramp.s1_se_mm})
             return parts
     return [{"kind": "S", "length_mm": end - start}]
+
+
+def _line_coordinate(cl: WireCenterline, line: Line, arc_mm: float) -> float:
+    """The line coordinate (mm) of the centerline's point at arc_mm (its samples interpolated)."""
+    p = np.array([np.interp(arc_mm, cl.arc_mm, cl.points_mm[:, k]) for k in range(3)])
+    return float((p - line.center) @ line.direction)

@@ -8,9 +8,11 @@ bends may hold a torsion: a ramp of the section angle theta(s), found from its d
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.optimize import least_squares
 
 from geometry.centerline import WireCenterline
 from geometry.smoothing import savgol
@@ -151,12 +153,28 @@ def regions(cl: WireCenterline) -> list[Region]:
     return out
 
 
-def torsion_ramp(s_mm: np.ndarray, theta_deg: np.ndarray) -> tuple[float, float, float] | None:
-    """A torsion inside a straight: theta (deg) over s (mm), both (m,), uniformly spaced.
+@dataclass(frozen=True)
+class Ramp:
+    """A torsion's ramp of the section angle along the arc: where it starts and ends (mm), its
+    twist (deg, end level minus start level) and the standard errors of its ends and of its
+    length (mm)."""
 
-    Returns (s_start_mm, s_end_mm, twist_deg) of the linear ramp between two constant levels,
-    or None when the section does not turn. Breakpoints are where the ramp's line meets the
-    levels (the levels are the straight's ends when the ramp touches them).
+    s0_mm: float
+    s1_mm: float
+    twist_deg: float
+    s0_se_mm: float
+    s1_se_mm: float
+    length_se_mm: float
+
+
+def torsion_ramp(s_mm: np.ndarray, theta_deg: np.ndarray) -> Ramp | None:
+    """A torsion inside a straight: theta (deg) at the measured stations s (mm), both (m,),
+    increasing (the unmeasured ones left out: gaps may hide part of the ramp).
+
+    None when the section does not turn (less than MIN_TWIST_DEG between its ends, or no
+    TWIST_RATE_MIN anywhere); else the :class:`Ramp` of the piecewise linear profile (level,
+    ramp, level: :func:`_ramp_fit`) that fits theta, its ends where the ramp's line meets the
+    levels, within [s[0], s[-1]] (the straight's ends when the ramp touches them).
     """
     m = len(s_mm)
     if m < 12:
@@ -171,21 +189,123 @@ def torsion_ramp(s_mm: np.ndarray, theta_deg: np.ndarray) -> tuple[float, float,
     peak = float(np.max(np.abs(rate)))
     if abs(total) < MIN_TWIST_DEG or peak < TWIST_RATE_MIN:
         return None
-    on = np.abs(rate) > 0.5 * peak
-    idx = np.flatnonzero(on)
-    a, b = idx[0], idx[-1]
-    core = slice(a + (b - a) // 8, b - (b - a) // 8 + 1)
-    if core.stop - core.start < 3:
+    idx = np.flatnonzero(np.abs(rate) > 0.5 * peak)
+    if idx[-1] - idx[0] < 2:  # a step of the angle (a lone station), no ramp
         return None
-    k, c = np.polyfit(s_mm[core], theta_deg[core], 1)
-    margin = int(round(0.6 / spacing))
-    lo = theta_deg[: max(a - margin, 0)]
-    hi = theta_deg[b + margin + 1 :]
-    s0 = s_mm[0] if len(lo) < 3 else (float(np.median(lo)) - c) / k
-    s1 = s_mm[-1] if len(hi) < 3 else (float(np.median(hi)) - c) / k
-    if s1 < s0:
-        s0, s1 = s1, s0
-    s0, s1 = max(s0, s_mm[0]), min(s1, s_mm[-1])
-    th0 = float(np.median(lo)) if len(lo) >= 3 else c + k * s0
-    th1 = float(np.median(hi)) if len(hi) >= 3 else c + k * s1
-    return float(s0), float(s1), th1 - th0
+    return _ramp_fit(np.asarray(s_mm, float), np.asarray(theta_deg, float))
+
+
+#: the breakpoints' first grid, mm (then refined): a torsion's ramp is millimetres long
+RAMP_GRID_MM = 1.0
+#: a station this many robust standard deviations off the profile counts less (Huber's loss)
+RAMP_HUBER = 2.0
+#: the shortest ramp the fit may give, mm
+RAMP_MIN_MM = 0.5
+
+
+def _ramp_fit(s: np.ndarray, theta: np.ndarray) -> Ramp:
+    """The level-ramp-level profile theta(s) = a + b clip((s - s0) / L, 0, 1) fitted to the
+    stations (s (m,) mm, theta (m,) deg): every breakpoint pair of a RAMP_GRID_MM grid by least
+    squares (a and b in closed form), then the best refined with Huber's loss (a station a bad
+    section fit placed degrees off counts less). One line through the whole ramp: where a gap
+    hides part of it (the three views above the part see nothing of the section there), the
+    seen parts on either side still pin its slope and so its ends, which a rate threshold put
+    millimetres off (the 3.20 x 2.80 wire's seed 0, independent scan generators: the ramp's
+    end unseen over 3 mm, its length read 3.7 mm long). The ends' standard errors come from
+    the fit's Jacobian, its residual variance scaled by the residuals' correlation along the
+    stations (neighbouring sections share their scan points: :func:`_correlation_factor`)."""
+    s0, length, a, b = _grid_fit(s, theta)
+    r = theta - _profile(s, s0, length, a, b)
+    sigma = max(1.4826 * float(np.median(np.abs(r - np.median(r)))), 1e-3)
+    lo, hi = float(s[0]), float(s[-1])
+
+    def residuals(p: np.ndarray) -> np.ndarray:
+        return _profile(s, *p) - theta
+
+    def jacobian(p: np.ndarray) -> np.ndarray:
+        s0, length, _, b = p
+        f = (s - s0) / length
+        on = (f > 0.0) & (f < 1.0)
+        jac = np.zeros((len(s), 4))
+        jac[on, 0] = -b / length
+        jac[on, 1] = -b * f[on] / length
+        jac[:, 2] = 1.0
+        jac[:, 3] = np.clip(f, 0.0, 1.0)
+        return jac
+
+    start = np.array([s0, length, a, b])
+    bounds = ([lo - hi, RAMP_MIN_MM, -np.inf, -np.inf], [hi, 2.0 * (hi - lo), np.inf, np.inf])
+    fit = least_squares(
+        residuals,
+        start,
+        jac=jacobian,
+        bounds=bounds,
+        loss="huber",
+        f_scale=RAMP_HUBER * sigma,
+        x_scale=np.array([1.0, 1.0, 10.0, 10.0]),
+    )
+    s0, length, a, b = (float(v) for v in fit.x)
+    s1 = s0 + length
+    r = fit.fun
+    held = np.abs(r) < RAMP_HUBER * sigma
+    var = float(np.sum(np.minimum(r * r, (RAMP_HUBER * sigma) ** 2))) / max(int(held.sum()) - 4, 1)
+    jac = jacobian(fit.x)[held]
+    try:
+        cov = np.linalg.inv(jac.T @ jac) * var * _correlation_factor(r[held])
+        se0, se_len = math.sqrt(max(cov[0, 0], 0.0)), math.sqrt(max(cov[1, 1], 0.0))
+        se1 = math.sqrt(max(cov[0, 0] + cov[1, 1] + 2.0 * cov[0, 1], 0.0))
+    except np.linalg.LinAlgError:
+        se0 = se1 = se_len = math.inf
+    # the ends within the stations' span (a ramp reaching past it: the straight's end)
+    c0, c1 = min(max(s0, lo), hi), min(max(s1, lo), hi)
+    return Ramp(c0, c1, _twist(s, theta, c0, c1, a, b), se0, se1, se_len)
+
+
+#: the levels' stations keep this far from the ramp's ends, mm
+LEVEL_MARGIN_MM = 0.6
+
+
+def _twist(s: np.ndarray, theta: np.ndarray, s0: float, s1: float, a: float, b: float) -> float:
+    """The twist (deg) between the levels before s0 and after s1 (mm): the medians of the
+    stations (s (m,) mm, theta (m,) deg) LEVEL_MARGIN_MM and more from the ramp, each level
+    the fitted profile's (a, a + b) where fewer than 3 stations are left."""
+    before = theta[s < s0 - LEVEL_MARGIN_MM]
+    after = theta[s > s1 + LEVEL_MARGIN_MM]
+    th0 = float(np.median(before)) if len(before) >= 3 else a
+    th1 = float(np.median(after)) if len(after) >= 3 else a + b
+    return th1 - th0
+
+
+def _profile(s: np.ndarray, s0: float, length: float, a: float, b: float) -> np.ndarray:
+    """The level-ramp-level profile (m,) deg at s (m,) mm: a before s0, a + b after s0 + length
+    (mm), linear between."""
+    return a + b * np.clip((s - s0) / length, 0.0, 1.0)
+
+
+def _grid_fit(s: np.ndarray, theta: np.ndarray) -> tuple[float, float, float, float]:
+    """The least-squares profile (s0 mm, length mm, a deg, b deg: :func:`_profile`) over the
+    breakpoint pairs of a RAMP_GRID_MM grid across s (m,) mm, theta (m,) deg."""
+    grid = np.arange(float(s[0]), float(s[-1]) + 0.5 * RAMP_GRID_MM, RAMP_GRID_MM)
+    i, j = np.triu_indices(len(grid), k=1)
+    s0, length = grid[i], grid[j] - grid[i]
+    f = np.clip((s[None, :] - s0[:, None]) / length[:, None], 0.0, 1.0)  # (pairs, m)
+    n, sum_f, sum_ff = len(s), f.sum(axis=1), np.einsum("ij,ij->i", f, f)
+    sum_t, sum_ft = float(theta.sum()), f @ theta
+    det = n * sum_ff - sum_f**2
+    ok = det > 1e-9 * n * n
+    b = np.where(ok, n * sum_ft - sum_f * sum_t, 0.0) / np.where(ok, det, 1.0)
+    a = (sum_t - b * sum_f) / n
+    sse = np.where(ok, float(theta @ theta) - a * sum_t - b * sum_ft, np.inf)
+    k = int(np.argmin(sse))
+    return float(s0[k]), float(length[k]), float(a[k]), float(b[k])
+
+
+def _correlation_factor(r: np.ndarray) -> float:
+    """How much more a mean of the residuals r (k,) varies than if they were independent: (1 +
+    rho) / (1 - rho) for their lag-one correlation rho (at least 1)."""
+    if len(r) < 4:
+        return 1.0
+    d = r - r.mean()
+    rho = float(d[1:] @ d[:-1]) / max(float(d @ d), 1e-12)
+    rho = min(max(rho, 0.0), 0.9)
+    return (1.0 + rho) / (1.0 - rho)

@@ -45,7 +45,7 @@ def true_features(
                 {
                     "kind": "T",
                     "twist_deg": float(e["twist_deg"]),
-                    "length_mm": float(e["length_mm"]),
+                    "length_mm": float(cast(float, e["length_mm"])),
                 }
             )
         else:

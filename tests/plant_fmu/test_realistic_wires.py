@@ -346,24 +346,63 @@ def test_a_registration_seam_along_a_straight_does_not_tilt_its_bends(tmp_path):
     _reads_its_angles(tmp_path, SPATIAL_DESIGN, SEAM_WIRE, SEAM_WIRE, 412)
 
 
-@pytest.mark.parametrize("seed", [2, 4])
-def test_a_torsion_unseen_in_its_middle_reads_with_both_its_straights(tmp_path, seed):
-    """The torsion part (a 90 deg torsion between two bends) on the paper's wire, realistic scan
-    seeds 2 and 4: the three views see nothing of the section over 9 mm of the torsion (seed 4:
-    of the torsion and the straight after it); seed 2 once read S-B-S-T-B-S (the stations on one
-    side of the torsion started a quarter off), seed 4 S-B-S-B-S (the first pass carried a
-    straight's axis through the torsion, whose boxes turned the course by 6 deg). Read: the
-    design's elements and axes, the torsion within issue 9's 1 deg of twist and its length
-    within 0.3 mm (its ramp's ends, seen either side of the gap), the straights within
-    issue 9's 0.15 mm."""
-    design, wire = accuracy.CASES["torsion_90"]
+#: the torsion part's wires (conductor sizes, edge radius, coating), mm
+TORSION_WIRES = {
+    "4.50x2.36": accuracy.PAPER_WIRE,
+    "3.20x2.80": WIRE,
+    "5.00x2.00": {"width_mm": 5.0, "height_mm": 2.0, "edge_radius_mm": 0.6, "coating_mm": 0.1},
+}
+
+
+def _torsion_part(tmp_path, wire_name: str, seed: int) -> tuple[list[dict], list[dict]]:
+    """The torsion part (a 90 deg torsion between two bends) on the wire, realistic scan seed,
+    analyzed with the nominal wire: its measured elements and the design in their direction,
+    the pattern (kinds and axes) checked."""
+    design, _ = accuracy.CASES["torsion_90"]
+    wire = TORSION_WIRES[wire_name]
     result, _ = scanning.scan_result(design, wire, seed=seed, name="realistic")
     a = analyze_file(scanner.write_scan(result, tmp_path / "part.stl"), wire=wire)
     truth = reverse_elements(design) if _pattern(a.elements)[1] == "Bw" else design
     assert _pattern(a.elements) == _pattern(truth), _pattern(a.elements)
-    for m, d in zip(a.elements, truth):
+    return a.elements, truth
+
+
+@pytest.mark.parametrize(
+    "wire_name, seed", [("4.50x2.36", 2), ("4.50x2.36", 4), ("3.20x2.80", 0), ("5.00x2.00", 1)]
+)
+def test_a_torsion_unseen_in_part_reads_its_length_and_both_its_straights(
+    tmp_path, wire_name, seed
+):
+    """The torsion part, realistic scans whose three views see nothing of the section over part
+    of the torsion: 4.50 x 2.36 seeds 2 and 4 over 9 mm of it (seed 4: of the torsion and the
+    straight after it; seed 2 once read S-B-S-T-B-S, seed 4 S-B-S-B-S), 3.20 x 2.80 seed 0 over
+    its last 3 mm (its length read 3.7 mm long, the straight before it 2.8 mm short: a rate
+    threshold ended the ramp in the gap), 5.00 x 2.00 seed 1 over its middle 7 mm (read 1.7 mm
+    short). Read: the design's elements and axes, the torsion within issue 9's 1 deg of twist,
+    its length and the straights within issue 9's 0.15 mm (the ramp's line through what the
+    scan saw of it, on both sides of the gap)."""
+    measured, truth = _torsion_part(tmp_path, wire_name, seed)
+    for m, d in zip(measured, truth):
         if d["kind"] == "T":
             assert abs(m["twist_deg"] - d["twist_deg"]) < 1.0, (m, d)
-            assert abs(m["length_mm"] - d["length_mm"]) < 0.3, (m, d)
-        if d["kind"] == "S":
+            assert m["length_se_mm"] < 0.15, m
+        if d["kind"] != "B":
             assert abs(m["length_mm"] - d["length_mm"]) < 0.15, (m, d)
+
+
+def test_a_torsion_whose_end_the_scan_never_sees_has_that_length_not_measured(tmp_path):
+    """The torsion part on the paper's wire, realistic scan seed 0: the views see 3.3 mm of the
+    torsion's 12, then nothing until past its end (a 9 mm gap). The slope of what was seen pins
+    that end to 0.4 mm only (the code before read the torsion 0.8 mm long): the torsion's
+    length and the straight's that ends there are None, named with the figure; the straight
+    at its seen end within issue 9's 0.15 mm, the twist within its 1 deg."""
+    measured, truth = _torsion_part(tmp_path, "4.50x2.36", 0)
+    k = next(i for i, d in enumerate(truth) if d["kind"] == "T")
+    assert abs(measured[k]["twist_deg"] - truth[k]["twist_deg"]) < 1.0, measured[k]
+    unseen = [i for i in (k - 1, k, k + 1) if measured[i]["length_mm"] is None]
+    assert k in unseen and len(unseen) == 2, measured[k - 1 : k + 2]
+    for i in unseen:
+        (gap,) = measured[i]["unmeasured"]
+        assert gap["quantity"] == "length_mm" and "standard error" in gap["reason"], gap
+    (seen,) = {k - 1, k + 1} - set(unseen)
+    assert abs(measured[seen]["length_mm"] - truth[seen]["length_mm"]) < 0.15, measured[seen]
