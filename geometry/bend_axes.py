@@ -183,9 +183,17 @@ def _quarters(ids: np.ndarray, odd: np.ndarray, spacing_mm: float) -> np.ndarray
 #: a step of the width axis between two consecutive samples this near a quarter turn is the
 #: section's quarter ambiguity, not a twist, deg
 QUARTER_STEP_DEG = 15.0
+#: a section at least this much wider than high does not fit a quarter turn off: a step across
+#: an unmeasured run of TWIST_GAP_MM or more is the twist of a torsion the scan did not see
+SQUARE_ASPECT = 1.5
 
 
-def continuous_angles(theta: np.ndarray) -> np.ndarray:
+def continuous_angles(
+    theta: np.ndarray,
+    valid: np.ndarray | None = None,
+    spacing_mm: float = 0.0,
+    aspect: float = 1.0,
+) -> np.ndarray:
     """The width axis's angle (n,) rad along a centerline from its samples' theta (n,) rad,
     continuous: unwrapped mod 180 deg (an axis has no sign), a quarter turn taken out of each
     step between consecutive samples within QUARTER_STEP_DEG of one. A near-square section fits a
@@ -193,11 +201,29 @@ def continuous_angles(theta: np.ndarray) -> np.ndarray:
     off between two on the line) would read as half a turn of torsion over two samples; a
     quarter step mod 180 deg has no sign either way, and no torsion turns a section so far
     between two samples. Other steps (a torsion ramping, or across a gap of unmeasured
-    samples) stay."""
+    samples) stay; so does a quarter step inside a run of unmeasured samples (valid (n,) bool,
+    spacing_mm apart) of TWIST_GAP_MM or more when the section's aspect (width over height) is
+    SQUARE_ASPECT or more: the samples there take the angle of the nearest measured section, so
+    the step is whatever a torsion twisted the section across the gap (a 5.00 x 2.00 part's
+    torsion, its middle 9.5 mm unseen, stepped 75 deg there and read no torsion with it taken
+    out; independent scan generators, seed 15)."""
     line = np.unwrap(2.0 * theta) / 2.0
     step = np.diff(line)
     quarter = np.abs(np.abs(step) - QUARTER) < np.radians(QUARTER_STEP_DEG)
+    if valid is not None and aspect >= SQUARE_ASPECT and spacing_mm > 0.0:
+        quarter &= ~_in_long_gaps(np.asarray(valid, bool), spacing_mm)
     return line - np.r_[0.0, np.cumsum(np.where(quarter, QUARTER * np.sign(step), 0.0))]
+
+
+def _in_long_gaps(valid: np.ndarray, spacing_mm: float) -> np.ndarray:
+    """Whether each step (n - 1,) between consecutive samples (valid (n,) bool, spacing_mm
+    apart) lies inside a run of unmeasured samples between two measured ones that spans
+    TWIST_GAP_MM or more."""
+    out = np.zeros(max(len(valid) - 1, 0), bool)
+    for j0, j1 in _runs(~valid):
+        if 0 < j0 and j1 < len(valid) and (j1 - j0 + 1) * spacing_mm >= TWIST_GAP_MM:
+            out[j0 - 1 : j1] = True  # the steps from the last measured to the next
+    return out
 
 
 def _nearest_mod_pi(axis: np.ndarray, theta: np.ndarray) -> np.ndarray:

@@ -281,7 +281,7 @@ def _finish(p: SectionPass, box_ext: np.ndarray, off_fraction: float, name: str)
         a_h=np.cross(t, aw),
         e1=e1,
         e2=e2,
-        theta_rad=continuous_angles(th),
+        theta_rad=continuous_angles(th, out_valid, float(arc_u[1] - arc_u[0]), hw / hh),
         curvature=k,
         valid=out_valid,
         rms_mm=np.where(out_valid, p.fit.rms[keep][j], np.nan),

@@ -256,6 +256,10 @@ def _ramp_fit(s: np.ndarray, theta: np.ndarray) -> Ramp:
         se1 = math.sqrt(max(cov[0, 0] + cov[1, 1] + 2.0 * cov[0, 1], 0.0))
     except np.linalg.LinAlgError:
         se0 = se1 = se_len = math.inf
+    # and no less than the sum of squares' own spread (a kink at a lone station pins nothing)
+    huber = np.minimum(1.0, RAMP_HUBER * sigma / np.maximum(np.abs(r), 1e-12))
+    wide = _profile_se(s, theta, huber, s0, s1, var * _correlation_factor(r[held]))
+    se0, se1, se_len = max(se0, wide[0]), max(se1, wide[1]), max(se_len, wide[2])
     # the ends within the stations' span (a ramp reaching past it: the straight's end)
     c0, c1 = min(max(s0, lo), hi), min(max(s1, lo), hi)
     return Ramp(c0, c1, _twist(s, theta, c0, c1, a, b), se0, se1, se_len)
@@ -288,16 +292,56 @@ def _grid_fit(s: np.ndarray, theta: np.ndarray) -> tuple[float, float, float, fl
     grid = np.arange(float(s[0]), float(s[-1]) + 0.5 * RAMP_GRID_MM, RAMP_GRID_MM)
     i, j = np.triu_indices(len(grid), k=1)
     s0, length = grid[i], grid[j] - grid[i]
-    f = np.clip((s[None, :] - s0[:, None]) / length[:, None], 0.0, 1.0)  # (pairs, m)
-    n, sum_f, sum_ff = len(s), f.sum(axis=1), np.einsum("ij,ij->i", f, f)
-    sum_t, sum_ft = float(theta.sum()), f @ theta
+    sse, a, b = _pair_sse(s, theta, np.ones(len(s)), s0, length)
+    k = int(np.argmin(sse))
+    return float(s0[k]), float(length[k]), float(a[k]), float(b[k])
+
+
+def _pair_sse(
+    s: np.ndarray, theta: np.ndarray, w: np.ndarray, s0: np.ndarray, length: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For each of k breakpoint pairs (s0 (k,) mm, length (k,) mm) the weighted least-squares
+    levels a, b (k,) deg of :func:`_profile` through the stations (s (m,) mm, theta (m,) deg,
+    weights w (m,)) and their weighted sum of squares (k,) deg^2 (inf where a and b are not
+    determined)."""
+    f = np.clip((s[None, :] - s0[:, None]) / length[:, None], 0.0, 1.0)  # (k, m)
+    wf = f * w
+    n, sum_f, sum_ff = float(w.sum()), wf.sum(axis=1), np.einsum("ij,ij->i", wf, f)
+    sum_t, sum_ft, sum_tt = float(w @ theta), wf @ theta, float(w @ (theta * theta))
     det = n * sum_ff - sum_f**2
     ok = det > 1e-9 * n * n
     b = np.where(ok, n * sum_ft - sum_f * sum_t, 0.0) / np.where(ok, det, 1.0)
     a = (sum_t - b * sum_f) / n
-    sse = np.where(ok, float(theta @ theta) - a * sum_t - b * sum_ft, np.inf)
-    k = int(np.argmin(sse))
-    return float(s0[k]), float(length[k]), float(a[k]), float(b[k])
+    return np.where(ok, sum_tt - a * sum_t - b * sum_ft, np.inf), a, b
+
+
+#: the profile's reach and step around the fitted ends, mm (see _profile_se)
+PROFILE_MM, PROFILE_STEP_MM = 3.0, 0.1
+
+
+def _profile_se(
+    s: np.ndarray, theta: np.ndarray, w: np.ndarray, s0: float, s1: float, var: float
+) -> tuple[float, float, float]:
+    """The half widths (mm) of the ranges of s0, s1 and the length s1 - s0 over which the
+    weighted sum of squares (stations s (m,) mm, theta (m,) deg, weights w (m,)), the other
+    end free, rises by less than var (deg^2: one standard error), on a PROFILE_STEP_MM grid
+    PROFILE_MM around the fitted ends: where the ramp is seen over a few stations only, its
+    sum of squares is flat along a kink the Jacobian does not see (a 5.00 x 2.00 torsion seen
+    over its last millimetre, its start pinned to 0.11 mm by the Jacobian, read 0.94 mm off)."""
+    d = np.arange(-PROFILE_MM, PROFILE_MM + 0.5 * PROFILE_STEP_MM, PROFILE_STEP_MM)
+    a0, a1 = np.meshgrid(s0 + d, s1 + d, indexing="ij")
+    length = a1 - a0
+    keep = length >= RAMP_MIN_MM
+    sse, _, _ = _pair_sse(s, theta, w, a0[keep], length[keep])
+    rise = np.full(a0.shape, np.inf)
+    rise[keep] = sse - np.min(sse)
+    near = rise < var
+
+    def half_width(values: np.ndarray) -> float:
+        v = values[near]
+        return 0.5 * float(v.max() - v.min()) if len(v) else 0.0
+
+    return half_width(a0), half_width(a1), half_width(length)
 
 
 def _correlation_factor(r: np.ndarray) -> float:

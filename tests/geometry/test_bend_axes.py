@@ -189,3 +189,21 @@ def test_stations_fitted_a_quarter_off_do_not_twist_the_section(twist_deg):
     err = got - true
     err -= np.pi * np.round(np.median(err) / np.pi)  # the section's sign is free
     assert np.max(np.abs(np.degrees(err))) < 5.0
+
+
+@pytest.mark.parametrize("aspect, kept", [(2.5, True), (1.14, False)])
+def test_a_torsion_unseen_over_a_long_gap_keeps_its_step(aspect, kept):
+    """A 90 deg torsion over 12 mm whose middle 10.5 mm no station saw: the samples there take
+    the nearest measured section's angle, so the angle steps by the twist hidden in the gap
+    (82.5 deg, within 15 deg of a quarter) between two of them. A section 2.5 times wider than
+    high (the 5.00 x 2.00 wire) does not fit a quarter off: the step stays and the twist reads
+    90 deg (taken out, it read 0 and the part no torsion: independent scan generators, seed 15);
+    a near-square one (3.20 x 2.80) keeps having such a step taken out."""
+    s = np.arange(0.0, 60.0, SPACING_MM)
+    true = np.radians(25.0 + 90.0 * np.clip((s - 24.0) / 12.0, 0.0, 1.0))
+    valid = (s < 25.0) | (s > 35.5)
+    seen = np.flatnonzero(valid)
+    nearest = seen[np.abs(s[:, None] - s[seen][None, :]).argmin(axis=1)]
+    got = continuous_angles(true[nearest], valid, SPACING_MM, aspect)
+    twist_deg = np.degrees(got[-1] - got[0])
+    assert abs(twist_deg - (90.0 if kept else 0.0)) < 1.0, twist_deg

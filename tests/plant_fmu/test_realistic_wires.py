@@ -390,13 +390,21 @@ def test_a_torsion_unseen_in_part_reads_its_length_and_both_its_straights(
             assert abs(m["length_mm"] - d["length_mm"]) < 0.15, (m, d)
 
 
-def test_a_torsion_whose_end_the_scan_never_sees_has_that_length_not_measured(tmp_path):
-    """The torsion part on the paper's wire, realistic scan seed 0: the views see 3.3 mm of the
-    torsion's 12, then nothing until past its end (a 9 mm gap). The slope of what was seen pins
-    that end to 0.4 mm only (the code before read the torsion 0.8 mm long): the torsion's
-    length and the straight's that ends there are None, named with the figure; the straight
-    at its seen end within issue 9's 0.15 mm, the twist within its 1 deg."""
-    measured, truth = _torsion_part(tmp_path, "4.50x2.36", 0)
+@pytest.mark.parametrize(
+    "wire_name, seed", [("4.50x2.36", 0), ("5.00x2.00", 15), ("5.00x2.00", 16)]
+)
+def test_a_torsion_whose_end_the_scan_never_sees_has_that_length_not_measured(
+    tmp_path, wire_name, seed
+):
+    """The torsion part, realistic scans that see little of one end of the torsion's ramp: on
+    the paper's wire, seed 0, the views see 3.3 mm of the torsion's 12, then nothing until past
+    its end (a 9 mm gap; the code before read the torsion 0.8 mm long); on 5.00 x 2.00 seeds 15
+    and 16, 1.5 and 1 mm of it either side of a 9.5 and a 12.5 mm gap (the code before read no
+    torsion: the 75 and 83 deg the section turned in the gap taken out as a quarter turn). The
+    slope of what was seen pins that end to 0.4 mm or worse: the torsion's length and the
+    straight's that ends there are None, named with the figure; the straight at its seen end
+    within issue 9's 0.15 mm, the twist within its 1 deg."""
+    measured, truth = _torsion_part(tmp_path, wire_name, seed)
     k = next(i for i, d in enumerate(truth) if d["kind"] == "T")
     assert abs(measured[k]["twist_deg"] - truth[k]["twist_deg"]) < 1.0, measured[k]
     unseen = [i for i in (k - 1, k, k + 1) if measured[i]["length_mm"] is None]
