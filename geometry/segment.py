@@ -3,7 +3,8 @@
 Bends are where the curvature magnitude exceeds a threshold normalized to the global extremum
 (the paper's first filter); regions closer than MERGE_MM are merged (second filter), regions
 whose enclosed turning is below MIN_BEND_DEG are dropped (third filter). A straight between two
-bends may hold a torsion: a ramp of the section angle theta(s), found from its derivative.
+bends may hold a torsion: a ramp of the section angle theta(s), found from its derivative and
+fitted as level, ramp, level through the stations the scan saw (:func:`torsion_ramp`).
 """
 
 from __future__ import annotations
@@ -176,23 +177,83 @@ def torsion_ramp(s_mm: np.ndarray, theta_deg: np.ndarray) -> Ramp | None:
     ramp, level: :func:`_ramp_fit`) that fits theta, its ends where the ramp's line meets the
     levels, within [s[0], s[-1]] (the straight's ends when the ramp touches them).
     """
-    m = len(s_mm)
-    if m < 12:
+    s, theta = np.asarray(s_mm, float), np.asarray(theta_deg, float)
+    if len(s) < 12:
         return None
-    spacing = float(np.median(np.diff(s_mm)))
-    win = max(int(round(1.0 / spacing)) * 2 + 1, 5)
-    win = min(win, (m // 2) * 2 - 1)
-    rate = savgol(theta_deg, win, 2, deriv=1, delta=spacing)
-    total = float(
-        np.median(theta_deg[-max(m // 10, 3) :]) - np.median(theta_deg[: max(m // 10, 3)])
-    )
-    peak = float(np.max(np.abs(rate)))
-    if abs(total) < MIN_TWIST_DEG or peak < TWIST_RATE_MIN:
+    rate, total = _turning(s, theta)
+    if float(np.max(np.abs(rate))) < TWIST_RATE_MIN:
         return None
-    idx = np.flatnonzero(np.abs(rate) > 0.5 * peak)
+    if abs(total) < MIN_TWIST_DEG:  # perhaps a quarter lost in a gap
+        theta = _quarter_past_gap(s, theta)
+        rate, total = _turning(s, theta)
+        if abs(total) < MIN_TWIST_DEG:
+            return None
+    idx = np.flatnonzero(np.abs(rate) > 0.5 * float(np.max(np.abs(rate))))
     if idx[-1] - idx[0] < 2:  # a step of the angle (a lone station), no ramp
         return None
-    return _ramp_fit(np.asarray(s_mm, float), np.asarray(theta_deg, float))
+    return _ramp_fit(s, theta)
+
+
+def _turning(s: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, float]:
+    """The section angle's rate (m,) deg/mm at the stations (s (m,) mm, theta (m,) deg; a
+    Savitzky-Golay derivative over about 2 mm) and its change (deg) between the straight's
+    ends (the medians of their tenths)."""
+    m = len(s)
+    spacing = float(np.median(np.diff(s)))
+    win = max(int(round(1.0 / spacing)) * 2 + 1, 5)
+    win = min(win, (m // 2) * 2 - 1)
+    rate = savgol(theta, win, 2, deriv=1, delta=spacing)
+    end = max(m // 10, 3)
+    return rate, float(np.median(theta[-end:]) - np.median(theta[:end]))
+
+
+#: a gap between a straight's measured stations this long may put a near-square section's far
+#: side a quarter off, mm
+QUARTER_GAP_MM = 1.0
+#: ... when the angle ramps at this rate or more over a run of QUARTER_RUN stations somewhere
+#: (a torsion's ramp seen, not a straight's noise: 6 standard errors of such a run's slope)
+QUARTER_RATE, QUARTER_RUN = 2.0, 9
+#: a quarter turn past a gap is taken when it divides the ramp fit's sum of squares by this
+QUARTER_GAIN = 4.0
+#: ... and the ramp then has this many stations on each side of the gap
+QUARTER_SIDE = 4
+
+
+def _seen_ramp(s: np.ndarray, theta: np.ndarray) -> bool:
+    """Whether the angle (theta (m,) deg at s (m,) mm) ramps at QUARTER_RATE or more along a
+    run of QUARTER_RUN consecutive stations with no gap of QUARTER_GAP_MM (lines fitted)."""
+    if len(s) < QUARTER_RUN:
+        return False
+    ws = np.lib.stride_tricks.sliding_window_view(s, QUARTER_RUN)
+    wt = np.lib.stride_tricks.sliding_window_view(theta, QUARTER_RUN)
+    ds = ws - ws.mean(axis=1, keepdims=True)
+    slope = np.sum(ds * (wt - wt.mean(axis=1, keepdims=True)), axis=1) / np.sum(ds * ds, axis=1)
+    whole = np.max(np.diff(ws, axis=1), axis=1) < QUARTER_GAP_MM
+    return bool(np.any(whole & (np.abs(slope) >= QUARTER_RATE)))
+
+
+def _quarter_past_gap(s: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """theta (m,) deg at the stations s (m,) mm, with the stations past one gap of
+    QUARTER_GAP_MM or more turned by a quarter where that makes one ramp of what the scan saw
+    on both sides of it: the level-ramp-level fit's sum of squares falls QUARTER_GAIN times,
+    its ramp holding QUARTER_SIDE stations each side of the gap (else theta). A near-square
+    section fits a quarter off as well, and past a gap its stations may keep that quarter: the
+    3.20 x 2.80 torsion part's seed 7 (independent scan generators) read its angle ramping 58
+    deg up to a 2.5 mm gap, stepping -72 deg across it and ramping on by 14 deg, where the
+    ramp's slope says +18: both levels alike, no torsion read."""
+    gaps = np.flatnonzero(np.diff(s) >= QUARTER_GAP_MM).tolist()
+    if not gaps or not _seen_ramp(s, theta):
+        return theta
+    best, best_sse = theta, _grid_fit(s, theta)[4]
+    for g in gaps:
+        for quarter in (90.0, -90.0):
+            turned = theta + np.where(np.arange(len(s)) > g, quarter, 0.0)
+            s0, length, _, _, sse = _grid_fit(s, turned)
+            on = (s > s0) & (s < s0 + length)
+            sides = min(int(np.sum(on[: g + 1])), int(np.sum(on[g + 1 :])))
+            if sides >= QUARTER_SIDE and sse * QUARTER_GAIN < best_sse:
+                best, best_sse = turned, sse
+    return best
 
 
 #: the breakpoints' first grid, mm (then refined): a torsion's ramp is millimetres long
@@ -214,7 +275,7 @@ def _ramp_fit(s: np.ndarray, theta: np.ndarray) -> Ramp:
     end unseen over 3 mm, its length read 3.7 mm long). The ends' standard errors come from
     the fit's Jacobian, its residual variance scaled by the residuals' correlation along the
     stations (neighbouring sections share their scan points: :func:`_correlation_factor`)."""
-    s0, length, a, b = _grid_fit(s, theta)
+    s0, length, a, b, _ = _grid_fit(s, theta)
     r = theta - _profile(s, s0, length, a, b)
     sigma = max(1.4826 * float(np.median(np.abs(r - np.median(r)))), 1e-3)
     lo, hi = float(s[0]), float(s[-1])
@@ -286,15 +347,16 @@ def _profile(s: np.ndarray, s0: float, length: float, a: float, b: float) -> np.
     return a + b * np.clip((s - s0) / length, 0.0, 1.0)
 
 
-def _grid_fit(s: np.ndarray, theta: np.ndarray) -> tuple[float, float, float, float]:
+def _grid_fit(s: np.ndarray, theta: np.ndarray) -> tuple[float, float, float, float, float]:
     """The least-squares profile (s0 mm, length mm, a deg, b deg: :func:`_profile`) over the
-    breakpoint pairs of a RAMP_GRID_MM grid across s (m,) mm, theta (m,) deg."""
+    breakpoint pairs of a RAMP_GRID_MM grid across s (m,) mm, theta (m,) deg, and its sum of
+    squares (deg^2)."""
     grid = np.arange(float(s[0]), float(s[-1]) + 0.5 * RAMP_GRID_MM, RAMP_GRID_MM)
     i, j = np.triu_indices(len(grid), k=1)
     s0, length = grid[i], grid[j] - grid[i]
     sse, a, b = _pair_sse(s, theta, np.ones(len(s)), s0, length)
     k = int(np.argmin(sse))
-    return float(s0[k]), float(length[k]), float(a[k]), float(b[k])
+    return float(s0[k]), float(length[k]), float(a[k]), float(b[k]), float(sse[k])
 
 
 def _pair_sse(

@@ -49,3 +49,26 @@ def test_a_level_straight_has_no_torsion():
     s = np.arange(43.0, 91.0, 0.25)
     theta = 20.0 + np.random.default_rng(1).normal(0.0, 0.6, len(s))
     assert torsion_ramp(s, theta) is None
+
+
+def test_a_ramp_whose_far_side_was_fitted_a_quarter_off_reads_its_twist():
+    """A near-square section: past a 2.25 mm gap in the ramp its stations were fitted a quarter
+    turn off, so both levels read alike (the 3.20 x 2.80 part's seed 7 read no torsion so): the
+    ramp seen on both sides of the gap says which quarter, the twist reads 90 deg, its ends
+    within 0.1 mm."""
+    s, theta = _stations(68.5, 70.75)
+    theta = theta - np.where(s > 70.0, 90.0, 0.0)
+    ramp = torsion_ramp(s, theta)
+    assert ramp is not None
+    assert abs(ramp.twist_deg - TWIST_DEG) < 0.5, ramp
+    assert abs(ramp.s0_mm - S0_MM) < 0.1 and abs(ramp.s1_mm - S1_MM) < 0.1, ramp
+
+
+def test_a_level_straight_with_gaps_has_no_torsion():
+    """A straight whose section does not turn, five gaps of 1.5 mm in it: no ramp."""
+    s = np.arange(43.0, 91.0, 0.25)
+    theta = 20.0 + np.random.default_rng(2).normal(0.0, 0.6, len(s))
+    seen = np.ones(len(s), bool)
+    for start_mm in (48.0, 56.0, 64.0, 72.0, 80.0):
+        seen &= (s < start_mm) | (s > start_mm + 1.5)
+    assert torsion_ramp(s[seen], theta[seen]) is None

@@ -368,7 +368,15 @@ def _torsion_part(tmp_path, wire_name: str, seed: int) -> tuple[list[dict], list
 
 
 @pytest.mark.parametrize(
-    "wire_name, seed", [("4.50x2.36", 2), ("4.50x2.36", 4), ("3.20x2.80", 0), ("5.00x2.00", 1)]
+    "wire_name, seed",
+    [
+        ("4.50x2.36", 2),
+        ("4.50x2.36", 4),
+        ("3.20x2.80", 0),
+        ("3.20x2.80", 7),
+        ("3.20x2.80", 13),
+        ("5.00x2.00", 1),
+    ],
 )
 def test_a_torsion_unseen_in_part_reads_its_length_and_both_its_straights(
     tmp_path, wire_name, seed
@@ -378,9 +386,10 @@ def test_a_torsion_unseen_in_part_reads_its_length_and_both_its_straights(
     straight after it; seed 2 once read S-B-S-T-B-S, seed 4 S-B-S-B-S), 3.20 x 2.80 seed 0 over
     its last 3 mm (its length read 3.7 mm long, the straight before it 2.8 mm short: a rate
     threshold ended the ramp in the gap), 5.00 x 2.00 seed 1 over its middle 7 mm (read 1.7 mm
-    short). Read: the design's elements and axes, the torsion within issue 9's 1 deg of twist,
-    its length and the straights within issue 9's 0.15 mm (the ramp's line through what the
-    scan saw of it, on both sides of the gap)."""
+    short), 3.20 x 2.80 seeds 7 and 13 over a few mm, past which the near-square section was
+    fitted a quarter off (read with no torsion). Read: the design's elements and axes, the
+    torsion within issue 9's 1 deg of twist, its length and the straights within issue 9's 0.15
+    mm (the ramp's line through what the scan saw of it, on both sides of the gap)."""
     measured, truth = _torsion_part(tmp_path, wire_name, seed)
     for m, d in zip(measured, truth):
         if d["kind"] == "T":
