@@ -216,6 +216,7 @@ def analyze_points(
     reverse: bool = False,
     wire: Mapping[str, Any] | None = None,
     contract: bool = True,
+    dense: np.ndarray | None = None,
 ) -> Analysis:
     """Analyze surface samples (m, 3) mm of one hairpin (a mesh's samples or a point cloud).
 
@@ -225,7 +226,8 @@ def analyze_points(
     a scan is rejected. Raises ScanError (one line) for anything that is no hairpin, from the
     check that finds it. Any other exception is a defect of the analysis and propagates.
     contract: False reads every bend's figures whatever its coverage (:func:`_covered` skipped:
-    for the benchmark that measures the contract).
+    for the benchmark that measures the contract). dense: the scan at its full density (n, 3)
+    mm for the bends' face fits (:mod:`geometry.dense`; default: the samples).
     """
     t0 = time.perf_counter()
     stages: dict[str, float] = {}
@@ -241,10 +243,11 @@ def analyze_points(
     with timed(stages, "checks"):
         _plausible(cl, name, pts)
     with timed(stages, "elements"):
-        elems, line_sections = _elements_of(cl, pts)
+        faces = pts if dense is None else dense
+        elems, line_sections = _elements_of(cl, faces)
         if _orient(cl, elems) != reverse:
             cl = cl.reversed()
-            elems, line_sections = _elements_of(cl, pts)
+            elems, line_sections = _elements_of(cl, faces)
         _mirror_free(cl, elems)
         if contract:
             _lines_measured(line_sections, name)
@@ -432,8 +435,8 @@ def analyze_mesh(
     faces = getattr(mesh, "faces", None)
     if faces is None or len(faces) == 0:
         return analyze_points(verts, name=name, reverse=reverse, wire=wire)
-    pts = io.surface_samples(readers.Triangles(verts, np.asarray(faces)), name=name)
-    return analyze_points(pts, name=name, reverse=reverse, wire=wire)
+    pts, used = io.mesh_samples(readers.Triangles(verts, np.asarray(faces)), name=name)
+    return analyze_points(pts, name=name, reverse=reverse, wire=wire, dense=used)
 
 
 def analyze_file(
@@ -455,7 +458,9 @@ def analyze_file(
     src = as_source(source, name)
     with timed(stages, "load"):
         scan = io.load_scan(src)
-    out = analyze_points(scan.points_mm, name=src.name, reverse=reverse, wire=wire)
+    out = analyze_points(
+        scan.points_mm, name=src.name, reverse=reverse, wire=wire, dense=scan.dense_mm
+    )
     out.file = scan.source
     out.seconds = time.perf_counter() - t0
     out.stage_seconds = {**stages, **out.stage_seconds}

@@ -113,7 +113,8 @@ def face_radius(
     edge_radius_mm: float,
 ) -> FaceRadius | None:
     """The inner radius of the bend (centerline radius minus extent_mm / 2, mm) from the
-    surface points (n, 3) mm of its inner and outer faces inside its arc.
+    surface points (n, 3) mm of its inner and outer faces inside its arc (points: the scan's,
+    at any density; the bend's share is cut out first, :func:`near`).
 
     center (3,) mm: the centerline fillet's center; frame: :func:`bend_frame`; theta_rad: the
     bend's angle; rho_mm: the fillet's radius (to find the faces, within BAND_MM);
@@ -122,7 +123,9 @@ def face_radius(
     MIN_FLAT_POINTS on its flat.
     """
     x_ax, y_ax, b_ax = frame
-    rel = np.asarray(points, float) - center
+    # no face point lies farther from the center (its flat's band twice: about the median)
+    reach = math.hypot(rho_mm + 0.5 * extent_mm + 2.0 * BAND_MM, across_half_mm + BAND_MM)
+    rel = near(points, center, reach + CUT_MARGIN_MM) - center
     x, y, z = rel @ x_ax, rel @ y_ax, rel @ b_ax
     phi = np.arctan2(x, y)  # 0 at the entry, theta at the exit
     margin = ARC_MARGIN * theta_rad
@@ -152,6 +155,24 @@ def face_radius(
             a.points + b.points,
         )
     return reads[0] if reads else None
+
+
+#: beyond the farthest a face point can lie from the fillet's center, the cut keeps, mm
+CUT_MARGIN_MM = 0.5
+
+
+def near(points: np.ndarray, center: np.ndarray, radius_mm: float) -> np.ndarray:
+    """The points (n, 3) mm (float32 or float64) within radius_mm of center (3,) mm, in their
+    order, as float64 (k, 3) mm: a bend's share of a scan at full density (a million points of a
+    cloud, a mesh's vertices) without a float64 copy of the whole. A box first (one coordinate
+    at a time, no (n, 3) temporary: the first slab leaves a tenth of a part), then the sphere on
+    what it kept."""
+    pts = np.asarray(points)
+    c = np.asarray(center, pts.dtype)
+    sub = pts[np.flatnonzero(np.abs(pts[:, 0] - c[0]) < radius_mm)]
+    box = (np.abs(sub[:, 1] - c[1]) < radius_mm) & (np.abs(sub[:, 2] - c[2]) < radius_mm)
+    sub = np.asarray(sub[box], float)
+    return sub[np.sum((sub - center) ** 2, axis=1) < radius_mm**2]
 
 
 #: width of the bins of the edge arcs by the angle about their centers in the section, deg

@@ -7,8 +7,10 @@ cloud gives its points. Both are capped at :data:`POINT_BUDGET` (the paper's "tr
 budget" is a point budget here: a deterministic uniform subsample, what decimation buys for a
 sample-based section fit, at no cost). The file formats are :mod:`geometry.readers` (memory
 maps and chunked text, no copy of the file); whoever needs the triangles, e.g. to show the
-scan, reads them with :func:`read_triangles`. A file that is no readable scan raises ScanError
-with a one-line reason.
+scan, reads them with :func:`read_triangles`. Beside the samples a scan carries its full
+density for the bends' face fits (:mod:`geometry.dense`): a mesh's vertices, gathered in the
+sampling's pass over the faces, and a binary cloud's every point. A file that is no readable scan
+raises ScanError with a one-line reason.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from geometry import readers, rows
+from geometry import dense, readers, rows
 from geometry.errors import ScanError
 from geometry.halves import in_row_halves
 from geometry.source import ScanSource, Source, as_source
@@ -37,13 +39,16 @@ class Scan:
     """Surface samples of one scan.
 
     points_mm: (n, 3) float64, mm. kind: "mesh" or "points". n_triangles: faces in the file (0
-    for a cloud). source: the path or a label.
+    for a cloud). source: the path or a label. dense_mm: the scan at its full density for the
+    bends' face fits (:mod:`geometry.dense`): a mesh's vertices, a binary cloud's every point,
+    (v, 3) float32 mm; None: the samples are all (a text cloud).
     """
 
     points_mm: np.ndarray
     kind: str
     n_triangles: int = 0
     source: str = ""
+    dense_mm: np.ndarray | None = None
 
 
 # ------------------------------------------------------------------------------------- reading
@@ -59,21 +64,28 @@ PHONG_CREASE = float(np.cos(np.radians(20.0)))
 PHONG_EDGE_MM = 4.0
 
 
-def _corner_normals(tri: readers.Triangles) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _corner_normals(
+    tri: readers.Triangles,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(ids (f, 3) int32 of the faces' corners, unit normals (v, 3) of the corners: the
     area-weighted mean of the faces around each, area-weighted face normals (f, 3) float32 whose
-    length is twice the face's area), computed in chunks (no (f, 3, 3) copy)."""
+    length is twice the face's area, the corners (v, 3) float32 mm: the mesh's vertices that
+    faces use), computed in chunks (no (f, 3, 3) copy)."""
     ids = tri.vertex_ids()
+    n_v = int(ids.max()) + 1
     normals = np.empty((tri.n_faces, 3), np.float32)
+    vertices = np.zeros((n_v, 3), np.float32)
+    used = np.zeros(n_v, bool)
     for i, c in tri.blocks(_AREA_CHUNK):
         normals[i : i + len(c)] = np.cross(c[:, 1] - c[:, 0], c[:, 2] - c[:, 0])
-    n_v = int(ids.max()) + 1
+        vertices[ids[i : i + len(c)].ravel()] = c.reshape(-1, 3)
+        used[ids[i : i + len(c)].ravel()] = True
     corner_n = np.zeros((n_v, 3), np.float32)
     for k in range(3):  # each corner adds its face's normal to its vertex
         for j in range(3):
             corner_n[:, j] += np.bincount(ids[:, k], weights=normals[:, j], minlength=n_v)
     corner_n /= np.maximum(rows.norm(corner_n), 1e-30)[:, None]
-    return ids, corner_n, normals
+    return ids, corner_n, normals, vertices[used]
 
 
 def face_weights(ids: np.ndarray, corner_n: np.ndarray, normals: np.ndarray) -> np.ndarray:
@@ -94,14 +106,23 @@ def face_weights(ids: np.ndarray, corner_n: np.ndarray, normals: np.ndarray) -> 
 def surface_samples(
     tri: readers.Triangles, n_points: int = POINT_BUDGET, seed: int = 0, name: str = "mesh"
 ) -> np.ndarray:
-    """n_points samples spread over the surface -> (n, 3) float64 mm, deterministic.
+    """n_points samples spread over the surface -> (n, 3) float64 mm, deterministic
+    (:func:`mesh_samples`)."""
+    return mesh_samples(tri, n_points, seed, name)[0]
+
+
+def mesh_samples(
+    tri: readers.Triangles, n_points: int = POINT_BUDGET, seed: int = 0, name: str = "mesh"
+) -> tuple[np.ndarray, np.ndarray]:
+    """n_points samples spread over the surface, (n, 3) float64 mm, deterministic, and the
+    mesh's vertices (v, 3) float32 mm (its full density, :mod:`geometry.dense`).
 
     Each face gets its share (:func:`face_weights`) of the samples, to within one (stratified
     along the cumulative weight), uniform inside it and lifted off the face's plane toward the
     surface its corners' normals describe (:data:`PHONG`: a coarse CAD facet is a chord of a
     curved surface, and its samples would lie inside it). ScanError when the faces have no area.
     """
-    ids, corner_n, normals = _corner_normals(tri)
+    ids, corner_n, normals, vertices = _corner_normals(tri)
     cdf = np.cumsum(face_weights(ids, corner_n, normals))
     if not (len(cdf) and cdf[-1] > 0 and np.isfinite(cdf[-1])):
         raise ScanError(f"{name}: the mesh's triangles have no area")
@@ -113,7 +134,7 @@ def surface_samples(
     w = np.stack([1.0 - s, s * (1.0 - r2), s * r2], axis=1)  # barycentric (n, 3)
     # each sample alone: two halves on two threads (geometry.halves)
     parts = in_row_halves(lambda k: _lifted(tri, fid[k], w[k], ids, corner_n, normals), n_points)
-    return np.concatenate(parts)
+    return np.concatenate(parts), vertices
 
 
 def _lifted(
@@ -177,7 +198,7 @@ def load_scan(
 ) -> Scan:
     """Read a scan file (STL binary/ASCII, PLY binary/ASCII, OBJ, PCD, XYZ/ASC) -> :class:`Scan`
     of at most max_points surface samples (mm, unchecked): a mesh sampled by area, a cloud's
-    points (a deterministic subset of a larger one).
+    points (a deterministic subset of a larger one); and its full density (``dense_mm``).
 
     source: a path, or an open binary file (read through its descriptor, never opened again
     by name); name: the scan's name for messages and its format's suffix (default: the path's
@@ -190,15 +211,17 @@ def load_scan(
     if src.suffix == ".ply":
         tri, pts = readers.read_ply(src, max_points, seed)
         if pts is not None:
-            return Scan(pts, "points", 0, label)
+            return Scan(pts, "points", 0, label, dense.binary_cloud(src))
         assert tri is not None
-    elif src.suffix in (".pcd", ".xyz", ".asc"):
-        read = readers.read_pcd if src.suffix == ".pcd" else readers.read_xyz
-        return Scan(read(src, max_points, seed), "points", 0, label)
+    elif src.suffix == ".pcd":
+        pts = readers.read_pcd(src, max_points, seed)
+        return Scan(pts, "points", 0, label, dense.binary_cloud(src))
+    elif src.suffix in (".xyz", ".asc"):
+        return Scan(readers.read_xyz(src, max_points, seed), "points", 0, label)
     else:
         tri = _mesh_file(src)
-    pts = surface_samples(tri, max_points, seed, src.name)
-    return Scan(pts, "mesh", tri.n_faces, label)
+    pts, vertices = mesh_samples(tri, max_points, seed, src.name)
+    return Scan(pts, "mesh", tri.n_faces, label, vertices)
 
 
 def read_triangles(

@@ -228,6 +228,19 @@ def _ply_dtype(el: _Element, endian: str, name: str, list_len: int = 3) -> np.dt
     return np.dtype(fields)
 
 
+def _ply_vertices(
+    data: np.ndarray, offset: int, vert: _Element, endian: str, cols: list[int], name: str
+) -> tuple[np.ndarray, list[str]]:
+    """The vertex records of a binary PLY (a view of the map) and the names of their x, y, z
+    fields (cols: their columns); ScanError for a truncated file."""
+    vdt = _ply_dtype(vert, endian, name)
+    need = offset + vert.count * vdt.itemsize
+    if len(data) < need:
+        raise ScanError(f"{name}: truncated PLY ({len(data)} bytes, {need} needed)")
+    names = vdt.names or ()
+    return data[offset:need].view(vdt), [names[c] for c in cols]
+
+
 def _xyz_columns(el: _Element, name: str) -> list[int]:
     names = [p[0] for p in el.props]
     if not {"x", "y", "z"} <= set(names):
@@ -254,13 +267,8 @@ def read_ply(
     if fmt == "ascii":
         return _ascii_ply(data, offset, vert, face, cols, src.name, max_points, seed)
     endian = "<" if fmt == "binary_little_endian" else ">"
-    vdt = _ply_dtype(vert, endian, src.name)
-    need = offset + vert.count * vdt.itemsize
-    if len(data) < need:
-        raise ScanError(f"{src.name}: truncated PLY ({len(data)} bytes, {need} needed)")
-    rec = data[offset:need].view(vdt)
-    names = vdt.names or ()
-    xyz = [names[c] for c in cols]
+    rec, xyz = _ply_vertices(data, offset, vert, endian, cols, src.name)
+    need = offset + rec.nbytes
     if face is None or face.count == 0:
         idx = pick(vert.count, max_points, seed)
         sub = rec[idx]
@@ -380,10 +388,25 @@ def read_pcd(source: ScanSource | Source, max_points: int, seed: int) -> np.ndar
         return text_rows(data, offset, cols, src.name, max_points, seed, max_rows=n)[:, first]
     if kind != "binary":
         return _pcd_by_open3d(src)
+    sub = _pcd_records(data, offset, h, names, counts, n, src.name)[pick(n, max_points, seed)]
+    return np.stack([sub[c].astype(np.float64) for c in "xyz"], axis=1)
+
+
+def _pcd_records(
+    data: np.ndarray,
+    offset: int,
+    h: dict[str, list[str]],
+    names: list[str],
+    counts: list[int],
+    n: int,
+    name: str,
+) -> np.ndarray:
+    """The n point records of a binary PCD (a view of the map; h its header, names and counts
+    its fields); ScanError for a field of unknown type or a truncated file."""
     types = {("F", "4"): "f4", ("F", "8"): "f8", ("I", "1"): "i1", ("I", "2"): "i2",
              ("I", "4"): "i4", ("U", "1"): "u1", ("U", "2"): "u2", ("U", "4"): "u4"}  # fmt: skip
     if not len(names) == len(h.get("TYPE", ())) == len(h.get("SIZE", ())):
-        raise ScanError(f"{src.name}: the PCD header's TYPE and SIZE do not match its FIELDS")
+        raise ScanError(f"{name}: the PCD header's TYPE and SIZE do not match its FIELDS")
     try:
         dt = np.dtype(
             [
@@ -392,11 +415,10 @@ def read_pcd(source: ScanSource | Source, max_points: int, seed: int) -> np.ndar
             ]
         )
     except (KeyError, TypeError):
-        raise ScanError(f"{src.name}: a PCD field of unknown type or size") from None
+        raise ScanError(f"{name}: a PCD field of unknown type or size") from None
     if len(data) < offset + n * dt.itemsize:
-        raise ScanError(f"{src.name}: truncated PCD")
-    sub = data[offset : offset + n * dt.itemsize].view(dt)[pick(n, max_points, seed)]
-    return np.stack([sub[c].astype(np.float64) for c in "xyz"], axis=1)
+        raise ScanError(f"{name}: truncated PCD")
+    return data[offset : offset + n * dt.itemsize].view(dt)
 
 
 def _pcd_by_open3d(src: Source) -> np.ndarray:

@@ -18,6 +18,7 @@ from geometry.face_radius import (
     bend_frame,
     combined,
     face_radius,
+    near,
     systematics,
     tangent_points,
 )
@@ -89,6 +90,19 @@ def test_both_faces_cancel_the_thinning(surface):
     read = _read(points, bend)
     assert read is not None and read.faces == "both"
     assert abs(read.radius_mm - R_MM) < 0.01, read
+
+
+def test_a_scan_at_full_density_reads_as_its_bends_share(surface):
+    """The face fit takes a whole scan at any density (float32 too): what lies beyond its bend's
+    reach changes nothing, and near() keeps exactly the points within a radius, in order."""
+    points, bend = surface
+    far = points + np.array([0.0, 0.0, 200.0])  # the rest of a part, far from this bend
+    whole = np.concatenate([points, far]).astype(np.float32)
+    assert _read(whole, bend) == _read(points.astype(np.float32).astype(float), bend)
+    c = np.asarray(bend["center_mm"])
+    got = near(whole, c, 5.0)
+    inside = np.linalg.norm(whole.astype(float) - c, axis=1) < 5.0
+    assert got.dtype == np.float64 and np.array_equal(got, whole[inside].astype(float))
 
 
 def test_no_face_seen_reads_nothing(surface):

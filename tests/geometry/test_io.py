@@ -11,7 +11,7 @@ from geomkit import PAPER, WIRE_MM
 
 from geometry import scanner, sweep
 from geometry.errors import ScanError
-from geometry.io import read_triangles
+from geometry.io import load_scan, read_triangles
 
 
 @pytest.fixture(scope="module")
@@ -48,3 +48,34 @@ def test_read_triangles_refuses_what_holds_no_triangles(tmp_path, result):
     (tmp_path / "junk.obj").write_text("this is no obj\n")
     with pytest.raises(ScanError):
         read_triangles(tmp_path / "junk.obj")
+
+
+@pytest.mark.parametrize("suffix", [".stl", ".ply", ".obj"])
+def test_a_mesh_scan_carries_its_vertices_for_the_face_fits(tmp_path, result, suffix):
+    """A mesh's full density is its vertices (where its noise sits): every one its faces use,
+    once, beside the budget's area samples."""
+    scan = load_scan(scanner.write_scan(result, tmp_path / f"part{suffix}"), max_points=5000)
+    assert len(scan.points_mm) == 5000 and scan.dense_mm is not None
+    from scipy.spatial import cKDTree
+
+    used = np.unique(result.mesh.faces)
+    dist, idx = cKDTree(result.mesh.vertices[used]).query(scan.dense_mm)
+    assert dist.max() < 1e-4 and len(scan.dense_mm) == len(used) == len(np.unique(idx))
+
+
+@pytest.mark.parametrize("name, dense", [("c.ply", True), ("c.pcd", True), ("c.xyz", False)])
+def test_a_binary_cloud_carries_every_point_a_text_cloud_its_budget(tmp_path, name, dense):
+    """A binary cloud gives every point from its map beside the budget's subset of them; a text
+    cloud (rows picked before they are parsed) the subset alone."""
+    cloud = scanner.scan(sweep.sweep_mesh(PAPER, WIRE_MM, step_mm=0.5), seed=4, point_cloud=True)
+    fmt = {"c.ply": "ply", "c.pcd": "pcd_binary", "c.xyz": "xyz"}[name]
+    scan = load_scan(scanner.write_scan(cloud, tmp_path / name, fmt=fmt), max_points=5000)
+    assert len(scan.points_mm) == 5000
+    if not dense:
+        assert scan.dense_mm is None
+        return
+    assert scan.dense_mm is not None and scan.dense_mm.dtype == np.float32
+    assert np.array_equal(scan.dense_mm, cloud.points.astype(np.float32))
+    # the budget's points are some of them
+    rows = {tuple(p) for p in scan.dense_mm.astype(np.float64).tolist()}
+    assert all(tuple(p) in rows for p in scan.points_mm.tolist())

@@ -145,13 +145,17 @@ def test_a_straight_seen_too_little_for_its_bends_angles_is_rejected_with_the_fi
     assert [b["angle_deg"] for b in a.bends] == pytest.approx([60.0] * 3, abs=0.05)
 
 
-def test_a_bend_whose_radius_no_reading_pins_is_not_measured_nor_its_straights(tmp_path):
+def test_a_bend_whose_fillet_nothing_pins_and_face_too_little_is_not_measured_nor_its_straights(
+    tmp_path,
+):
     """The 3-D part on the 4.50 x 2.36 wire, plant_fmu.scanning's realistic scan at seed 401:
     bend 4 (30 deg, R 3, across the narrow side) has no measured centerline sample on its arc,
     so its fillet fits a range of radii equally (it read 1.33 mm off with an infinite
-    standard error), and neither face shows enough of its flat to be read. Its radius
-    and the lengths of its two straights are None, named with that reason; its angle and every
-    other figure are measured."""
+    standard error); its inner face, 33 area samples on its narrow flat (40 needed) but 380 of
+    the mesh's vertices in its bands, reads 3.06 mm with a standard error of 0.15 mm, 0.17 with
+    what its fit does not see: above MAX_RADIUS_SE_MM. Its radius and the lengths of its two
+    straights are None, named with that reason; its angle and every other figure are
+    measured."""
     from plant_fmu import scanning
 
     els = accuracy.CASES["spatial_4bend"][0]
@@ -163,7 +167,7 @@ def test_a_bend_whose_radius_no_reading_pins_is_not_measured_nor_its_straights(t
     unpinned = [i for i, e in enumerate(got) if e.get("unmeasured")]
     assert unpinned == [6, 7, 8]  # bend 4 and the straights beside it
     reason = {u["reason"] for i in unpinned for u in got[i]["unmeasured"]}
-    assert len(reason) == 1 and "its fillet fits a range of radii equally" in reason.pop()
+    assert len(reason) == 1 and "bend 4: its radius' standard error is 0.17 mm" in reason.pop()
     assert got[7]["radius_mm"] is None and got[7]["radius_se_mm"] is None
     assert got[7]["inner_width_mm"] is not None  # its section is still measured
     _within_bounds_or_unmeasured(got, els)
@@ -171,7 +175,7 @@ def test_a_bend_whose_radius_no_reading_pins_is_not_measured_nor_its_straights(t
 
 @pytest.mark.parametrize(
     "wire_name, seed",
-    [("4.50x2.36", 422), ("5.00x2.00", 404)],
+    [("4.50x2.36", 422), ("5.00x2.00", 404), ("5.00x2.00", 414), ("4.50x2.36", 404)],
 )
 def test_the_3d_parts_shallow_bend_and_its_straights_are_within_bounds_or_not_measured(
     tmp_path, wire_name, seed
@@ -180,8 +184,10 @@ def test_the_3d_parts_shallow_bend_and_its_straights_are_within_bounds_or_not_me
     narrow side, one face of its plane seen) read worst: at 4.50 x 2.36 seed 422 its fillet is
     unpinned and its one face read 2.40 mm over a short arc (0.60 off); at 5.00 x 2.00 seed 404
     its fillet read 3.93 mm and its straights, ending at that fillet's tangent points, 0.25 mm
-    short. Every figure within issue 9's bounds (angle 0.05 deg, radius 0.1 mm, length 0.15
-    mm) or not measured, and only bend 4 and its straights may be unmeasured."""
+    short; at 5.00 x 2.00 seed 414 and 4.50 x 2.36 seed 404 its face, read off the budget's
+    area samples (blends of the mesh's noisy corners), 0.19 and 0.14 mm off (0.07 and 0.06 off
+    the mesh's vertices). Every figure within issue 9's bounds (angle 0.05 deg, radius 0.1 mm,
+    length 0.15 mm) or not measured, and only bend 4 and its straights may be unmeasured."""
     from plant_fmu import scanning
 
     els = accuracy.CASES["spatial_4bend"][0]
