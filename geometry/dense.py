@@ -46,4 +46,7 @@ def binary_cloud(source: ScanSource | Source) -> np.ndarray | None:
             return None
         endian = "<" if fmt == "binary_little_endian" else ">"
         rec, xyz = _ply_vertices(data, offset, vert, endian, _xyz_columns(vert, src.name), src.name)
-    return np.stack([rec[c].astype(np.float32) for c in xyz], axis=1)
+    out = np.empty((len(rec), 3), np.float32)  # a column at a time: no copy beside it
+    for k, c in enumerate(xyz):
+        out[:, k] = rec[c]
+    return out
