@@ -40,8 +40,8 @@ class Scan:
 
     points_mm: (n, 3) float64, mm. kind: "mesh" or "points". n_triangles: faces in the file (0
     for a cloud). source: the path or a label. dense_mm: the scan at its full density for the
-    bends' face fits (:mod:`geometry.dense`): a mesh's vertices, a binary cloud's every point,
-    (v, 3) float32 mm; None: the samples are all (a text cloud).
+    bends' face fits (:mod:`geometry.dense`): a mesh's vertices, a binary cloud's every point (up
+    to DENSE_MAX_POINTS), (v, 3) float32 mm; None: the samples are all (a text cloud).
     """
 
     points_mm: np.ndarray

@@ -79,3 +79,9 @@ def test_a_binary_cloud_carries_every_point_a_text_cloud_its_budget(tmp_path, na
     # the budget's points are some of them
     rows = {tuple(p) for p in scan.dense_mm.astype(np.float64).tolist()}
     assert all(tuple(p) in rows for p in scan.points_mm.tolist())
+    # past DENSE_MAX_POINTS, a uniform subset of them
+    from geometry.dense import binary_cloud
+
+    few = binary_cloud(tmp_path / name, max_points=3000)
+    assert few is not None and 2900 < len(few) <= 3000
+    assert {tuple(p) for p in few.astype(np.float64).tolist()} <= rows
