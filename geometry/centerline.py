@@ -10,7 +10,8 @@
 6. The straights' section from the stations that see both sides of a dimension (else the
    nominal wire's), and the edge radius from their corners.
 7. The orientation of every section (width axis a_w, height axis a_h = t x a_w).
-8. A smoothing spline through the section centers.
+8. An interpolating cubic spline through the kept section centers (it smooths nothing: across
+   a stretch no view sees it carries the curvature of the centers at its ends).
 9. End sections closer than END_TRIM_MM to the end face are replaced by the leg's tangent line;
    the end itself is where the surface samples along that line stop (:mod:`geometry.leg_ends`).
 
