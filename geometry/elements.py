@@ -20,7 +20,7 @@ The geometry model adds measured extras to a bend (``centerline_radius_mm``, ``a
 ``outer_width_mm``, ``section_height_mm``, ``keystone_ratio``, ``inner_width_ratio``,
 ``outer_width_ratio``, ``section_height_ratio``, ``section_coverage``, see
 :mod:`geometry.bent_section`), and to a torsion and a straight that ends at one ``length_se_mm``
-(:func:`geometry.segment.torsion_ramp`); they are optional (``NotRequired``), and a design file carries
+(:func:`geometry.torsion_ramp.torsion_ramp`); they are optional (``NotRequired``), and a design file carries
 only the required keys (:data:`DESIGN_KEYS`). A measured quantity the scan does not measure (the
 coverage contract, :func:`geometry.analyze._covered`) is None, never a made-up number, and
 named in the element's ``unmeasured`` list with its reason (``{"quantity": key, "reason": ...}``):

@@ -23,7 +23,7 @@ between the tangent points (less TANGENT_MARGIN_MM) and the fillets once more.
 - rotation_deg: signed angle about the straight between two bends, from the previous bend's
   curvature direction at its exit to this bend's at its entry (0 for the first bend).
 - Torsions: a ramp of the section angle (relative to the rotation-minimizing frame) inside a
-  straight (:func:`geometry.segment.torsion_ramp`), searched half into the neighbouring bends.
+  straight (:func:`geometry.torsion_ramp.torsion_ramp`), searched half into the neighbouring bends.
 """
 
 from __future__ import annotations
@@ -41,7 +41,8 @@ from geometry.elements import Bend, Element, Straight, Torsion
 from geometry.errors import ScanError
 from geometry.face_radius import radius_keys, tangent_points
 from geometry.seams import fit_straight
-from geometry.segment import Region, torsion_ramp
+from geometry.segment import Region
+from geometry.torsion_ramp import torsion_ramp
 
 FIT_MARGIN_MM = 0.6  # beyond the curvature-threshold edge of a bend
 MIN_LINE_MM = 1.5

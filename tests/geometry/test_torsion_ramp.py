@@ -1,4 +1,4 @@
-"""The torsion's ramp of the section angle (geometry.segment.torsion_ramp) through gaps the scan
+"""The torsion's ramp of the section angle (geometry.torsion_ramp.torsion_ramp) through gaps the scan
 leaves in it: a linear twist of 90 deg over 12 mm (the torsion tool's, as geometry.sweep makes
 it) between two levels, stations 0.25 mm apart with 0.6 deg of noise (the realistic scans'
 section angles along a straight), some of them unseen."""
@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from geometry.segment import torsion_ramp
+from geometry.torsion_ramp import torsion_ramp
 
 S0_MM, S1_MM, TWIST_DEG = 60.0, 72.0, 90.0
 
