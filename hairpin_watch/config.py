@@ -81,6 +81,8 @@ DEFAULTS: dict[str, dict[str, Any]] = {
     "opcua": {
         "endpoint": "",
         "credentials": "",
+        "retry_initial_s": 0.5,
+        "retry_max_s": 10.0,
     },
 }
 
@@ -130,7 +132,9 @@ COMMENTS: dict[str, str] = {
     "program when the newest is older than backup_every_min; the newest `backups` are kept.",
     "opcua": "OPC UA job hand-off beside params/ (empty endpoint: none): the machine's endpoint\n"
     "(opc.tcp://HOST:PORT) and the credentials file (default opcua/credentials.toml, mode 0600;\n"
-    "the password is never written here). Certificates and trust: `hairpin-watch opcua`.",
+    "the password is never written here). Certificates and trust: `hairpin-watch opcua`.\n"
+    "While the machine cannot be reached, a delivery is tried again after retry_initial_s,\n"
+    "doubling up to retry_max_s (seconds).",
 }
 
 
@@ -174,7 +178,14 @@ class CellConfig:
     @property
     def opcua(self) -> dict[str, str]:
         """``endpoint`` ("" when there is no hand-off) and ``credentials`` (a path or "")."""
-        return {k: str(v) for k, v in self.data["opcua"].items()}
+        return {k: str(self.data["opcua"][k]) for k in ("endpoint", "credentials")}
+
+    @property
+    def opcua_retry_s(self) -> tuple[float, float]:
+        """The hand-off's back-off while the machine is unreachable: the first wait and the
+        most it doubles to, s."""
+        o = self.data["opcua"]
+        return float(o["retry_initial_s"]), float(o["retry_max_s"])
 
     @property
     def parts_per_run(self) -> int:
@@ -345,6 +356,12 @@ def _check_parts(out: dict[str, dict[str, Any]], source: str) -> None:
         raise UserError(f"{source}: cell.part_pattern must contain {{part}}")
     if endpoint and not endpoint.startswith("opc.tcp://"):
         raise UserError(f"{source}: opcua.endpoint must be opc.tcp://HOST:PORT, got {endpoint!r}")
+    first_s, most_s = out["opcua"]["retry_initial_s"], out["opcua"]["retry_max_s"]
+    if not 0 < first_s <= most_s:
+        raise UserError(
+            f"{source}: opcua.retry_initial_s must be positive and at most opcua.retry_max_s, "
+            f"got {first_s:g} and {most_s:g}"
+        )
 
 
 def load_config(cell_dir: str | Path) -> CellConfig:

@@ -35,7 +35,8 @@ class Outlet:
         opcua = config.opcua
         credentials = config.path_in_cell(opcua["credentials"]) if opcua["credentials"] else None
         self.settings = cell_settings(config.cell_dir, opcua["endpoint"], credentials)
-        self.handoff = JobHandoff(self.settings)
+        first_s, most_s = config.opcua_retry_s
+        self.handoff = JobHandoff(self.settings, retry_initial_s=first_s, retry_max_s=most_s)
 
     @classmethod
     def of(cls, config: CellConfig) -> Outlet | None:

@@ -81,7 +81,10 @@ def test_the_daemon_hands_every_program_to_the_machine_once_also_after_an_outage
         PAPER,
         parts_per_run=1,
         name="ua",
-        overrides={"recording": {"enabled": False}, "opcua": {"endpoint": url}},
+        overrides={
+            "recording": {"enabled": False},
+            "opcua": {"endpoint": url, "retry_max_s": 1.0},  # catch up within a second
+        },
     )
     machine = cell / "machine"
     provision_pair(
@@ -177,6 +180,24 @@ def test_a_cell_whose_opcua_set_up_is_missing_is_refused_at_start_with_one_line(
     lines = [line for line in done.stderr.splitlines() if "error" in line]
     assert len(lines) == 1 and "Traceback" not in done.stderr
     assert not (cell / "params" / "run-000000.json").exists()
+
+
+def test_the_hand_offs_back_off_is_set_in_cell_toml_and_a_wrong_one_refused(tmp_path):
+    import pytest
+
+    from hairpin_watch.config import load_config
+    from hairpin_watch.errors import UserError
+    from hairpin_watch.outlet import Outlet
+
+    cell = tmp_path / "cell"
+    opcua = {"endpoint": "opc.tcp://127.0.0.1:4840", "retry_initial_s": 0.2, "retry_max_s": 3}
+    create_cell(cell, PAPER, parts_per_run=1, name="ua", overrides={"opcua": opcua})
+    handoff = Outlet(load_config(cell)).handoff
+    assert (handoff.retry_initial_s, handoff.retry_max_s) == (0.2, 3.0)
+    toml = cell / "cell.toml"
+    toml.write_text(toml.read_text().replace("retry_initial_s = 0.2", "retry_initial_s = 5.0"))
+    with pytest.raises(UserError, match="retry_initial_s must be positive and at most"):
+        load_config(cell)
 
 
 def test_a_cell_that_turns_the_hand_off_on_offers_its_newest_program_not_its_history(tmp_path):
