@@ -260,3 +260,42 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """The runs of True in mask (n,) bool as (start, stop) index pairs."""
     edges = np.flatnonzero(np.diff(np.r_[0, mask.astype(np.int8), 0]))
     return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
+
+
+#: a pair of faces seen whole measures one of the reference's half sizes when it lies within this
+#: share of their difference (hw - hh) of it
+SIZE_SHARE = 0.35
+#: stations within this arc of one another vote on their quarter together, mm
+VOTE_MM = 1.0
+
+
+def quarter_off(
+    half_mm: np.ndarray,
+    whole: np.ndarray,
+    arc_mm: np.ndarray,
+    reference: tuple[float, float],
+    spared: np.ndarray,
+) -> np.ndarray:
+    """Whether each of a pass's stations (n,) bool lies a quarter off by the sizes of its faces:
+    a near-square section (hw / hh below SQUARE_ASPECT, reference (hw, hh) mm) fits a quarter off
+    as well (see the module), but a pair of faces seen whole (whole (n, 2) bool: the flanks, the
+    flats) measures its half size (half_mm (n, 2) mm): the other pair's, within SIZE_SHARE of
+    hw - hh, tells the quarter off (a station one face of whose other pair is seen puts its
+    center hw - hh off: :func:`geometry.faces._face_centers`). Every pair a station sees whole
+    must tell so; a station flags where, of the stations within VOTE_MM along arc_mm (n,) mm
+    (increasing), those that tell outnumber those with a pair of their own sizes, unless it has
+    one itself (a station seen from one side lies in its neighbours' quarter) or is spared (n,)
+    bool."""
+    hw, hh = reference
+    if hw >= SQUARE_ASPECT * hh or hw <= hh:
+        return np.zeros(len(arc_mm), bool)
+    tol = SIZE_SHARE * (hw - hh)
+    own = np.abs(half_mm - np.array([hw, hh])) < tol
+    other = np.abs(half_mm - np.array([hh, hw])) < tol
+    seen = whole.any(axis=1)
+    tells = seen & (other | ~whole).all(axis=1)
+    right = (own & whole).any(axis=1)
+    score = np.r_[0, np.cumsum(tells.astype(int) - right)]
+    lo = np.searchsorted(arc_mm, arc_mm - VOTE_MM)
+    hi = np.searchsorted(arc_mm, arc_mm + VOTE_MM, side="right")
+    return (score[hi] - score[lo] > 0) & ~right & ~spared

@@ -17,8 +17,10 @@
 
 :func:`refine` runs the schedule as named passes (:mod:`geometry.passes`): box passes, then
 section passes, the first started from the boxes, each later one from the previous pass's
-stations; end finishing (:func:`_finish`: spline, rebuilt ends, the stations' figures on the
-final centerline) takes the last section pass's result.
+stations (after the first, a near-square section's stations turned a quarter where the faces
+they see whole say so: :func:`geometry.passes.next_frames`); end finishing (:func:`_finish`:
+spline, rebuilt ends, the stations' figures on the final centerline) takes the last section
+pass's result.
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ from geometry.passes import (
     box_pass,
     finest_spacing,
     first_start,
+    next_frames,
     next_start,
     reach_mm,
     section_pass,
@@ -224,13 +227,13 @@ def refine(
             result = section_pass(cuts, start, pass_no > N_BOX_PASSES, off_mm, nominal, name)
             alive = carry.alive.copy()
             alive[result.dropped] = False
-            valid = result.valid
+            cut_a_w, cut_shape = next_frames(result, cuts.t, pass_no == N_BOX_PASSES)
             carry = Carry(
                 poly=result.poly,
                 alive=alive,
-                cut_samples=result.samples[valid],
-                cut_a_w=result.a_w[valid],
-                cut_shape=result.fit.shape[valid],
+                cut_samples=result.samples[result.valid],
+                cut_a_w=cut_a_w,
+                cut_shape=cut_shape,
                 reference=result.reference,
                 nominal=nominal,
                 from_nominal=result.from_nominal,

@@ -19,8 +19,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.spatial import cKDTree
 
-from geometry.bend_axes import quarter_turns, section_angles
+from geometry.bend_axes import QUARTER, quarter_off, quarter_turns, section_angles
 from geometry.course import fill_gaps, in_line, on_course
+from geometry.curve import arc_length
 from geometry.cuts import Cuts
 from geometry.errors import ScanError
 from geometry.faces import MIN_POOLED, by_faces
@@ -34,7 +35,7 @@ from geometry.keystone import (
     keystone_distance,
     taper_sd,
 )
-from geometry.leg_ends import leg_end, trimmed_ends
+from geometry.leg_ends import arc_of, leg_end, trimmed_ends
 from geometry.section import (
     fit_ideal_section,
     fit_poses_from_boxes,
@@ -243,6 +244,38 @@ def next_start(c: Cuts, carry: Carry, final: bool) -> Start:
     )
     zero = Keystones(np.zeros((c.n_sec, 2)), theta0, shape, np.zeros(0), np.zeros(0))
     return Start(zero, carry.reference, FINAL_CLIPS if final else NEXT_CLIPS, last=final)
+
+
+#: a leg's end may be stripped of its coating (for its weld) this far, mm: both half sizes less
+#: by the coating's thickness, which on a near-square wire is the other half size (3.00 x 2.80
+#: wire: its stations there flagged a quarter off in every pass)
+STRIPPED_MM = 10.0
+
+
+def next_frames(p: SectionPass, t: np.ndarray, quarters: bool) -> tuple[np.ndarray, np.ndarray]:
+    """The width axes (j, 3) and shapes (j, 4) of a pass's j valid stations that start the next
+    pass (t (n, 3): the tangents of all its cuts). quarters (after the first section pass only):
+    the stations of a near-square section whose faces say they lie a quarter off
+    (:func:`geometry.bend_axes.quarter_off`; clear of the legs' stripped ends) turned a quarter
+    about their tangents. The first pass starts from boxes, and a stretch it fits a quarter off
+    survives the course's quarters (between gaps of a straight a stretch keeps its own) with its
+    centers hw - hh off; a later pass starts from the last one's frames, and a station that
+    tells the other quarter again after its turn is one whose sizes cannot tell (3.00 x 2.80
+    wire, aspect 1.07: turned in every pass)."""
+    v = p.valid
+    a_w, shape = p.a_w[v], p.fit.shape[v]
+    if not quarters:
+        return a_w, shape
+    sides = p.coverage.sides[v]
+    whole = np.stack([sides[:, 0] & sides[:, 2], sides[:, 1] & sides[:, 3]], 1)
+    arc = arc_length(p.samples)
+    ends = (arc_of(p.samples, p.ends[0]) + STRIPPED_MM, arc_of(p.samples, p.ends[1]) - STRIPPED_MM)
+    arc = arc[v]
+    spared = (arc < ends[0]) | (arc > ends[1])
+    off = quarter_off(shape[:, :2], whole, arc, p.reference[:2], spared)
+    a_w[off] = np.cross(t[v][off], a_w[off])
+    shape[off] = quarter_turns(np.zeros(off.sum()), np.full(off.sum(), QUARTER), shape[off])
+    return a_w, shape
 
 
 def _course_start(

@@ -1,6 +1,7 @@
 """A bend's section axes by the course (geometry.bend_axes): the bend's own binormal, the
-straights' width axis choosing which of its two axes is the width, and a keystone's shape carried
-through quarter turns of its frame.
+straights' width axis choosing which of its two axes is the width, a keystone's shape carried
+through quarter turns of its frame, and a near-square section's stations a quarter off by the
+sizes of the faces they see whole.
 
 Truth: the courses are drawn here from circles and lines (not from the passes' cuts), the
 quarter turns checked against the keystone distance of the same points in both frames.
@@ -11,7 +12,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from geometry.bend_axes import KEEP_DEG, continuous_angles, quarter_turns, section_angles
+from geometry.bend_axes import (
+    KEEP_DEG,
+    VOTE_MM,
+    continuous_angles,
+    quarter_off,
+    quarter_turns,
+    section_angles,
+)
 from geometry.curve import derivatives, transport_frame
 from geometry.keystone import frame_points, keystone_distance
 
@@ -207,3 +215,51 @@ def test_a_torsion_unseen_over_a_long_gap_keeps_its_step(aspect, kept):
     got = continuous_angles(true[nearest], valid, SPACING_MM, aspect)
     twist_deg = np.degrees(got[-1] - got[0])
     assert abs(twist_deg - (90.0 if kept else 0.0)) < 1.0, twist_deg
+
+
+#: the 3.20 x 2.80 wire's section as scanned (coating 0.1 mm), half sizes, mm
+NEAR_SQUARE = (1.7, 1.5)
+
+
+def _stations_seen_from_above(rng, n: int, half_mm: tuple[float, float]):
+    """n stations SPACING_MM apart that see their flanks whole and one flat (a view from
+    above), the flanks' half size measured as half_mm[0] with 0.01 mm of noise: half sizes (n,
+    2) mm (the flats' the prior's), whole (n, 2) bool, arc (n,) mm."""
+    half = np.tile(np.array(half_mm, float), (n, 1))
+    half[:, 0] += rng.normal(0.0, 0.01, n)
+    whole = np.tile([True, False], (n, 1))
+    return half, whole, np.arange(n) * SPACING_MM
+
+
+def test_a_near_square_stretch_whose_flanks_measure_the_height_is_a_quarter_off():
+    """40 mm of a near-square wire whose stations see their flanks whole; over 10 mm of it the
+    frames lie a quarter off (the pair they call the flanks measures the half height), and in
+    its inner 8 mm every fifth station sees no pair whole: the stretch flags (its one-sided
+    stations with it), the rest does not, nor does any station of a section 1.9 times wider
+    than high whose flanks measure the other half size."""
+    rng = np.random.default_rng(5)
+    half, whole, arc = _stations_seen_from_above(rng, 160, NEAR_SQUARE)
+    off = (arc >= 15.0) & (arc < 25.0)
+    half[off, 0] = NEAR_SQUARE[1] + rng.normal(0.0, 0.01, off.sum())
+    one_sided = (arc >= 16.0) & (arc < 24.0) & (np.arange(len(arc)) % 5 == 2)
+    whole[one_sided] = False
+    got = quarter_off(half, whole, arc, NEAR_SQUARE, np.zeros(len(arc), bool))
+    assert np.array_equal(got, off)
+    wide = (2.35, 1.28)
+    half_w, whole_w, _ = _stations_seen_from_above(rng, 160, wide[::-1])
+    assert not quarter_off(half_w, whole_w, arc, wide, np.zeros(len(arc), bool)).any()
+
+
+def test_stations_that_measure_both_sizes_shrunk_or_are_spared_do_not_flag():
+    """A near-square wire's stations whose flanks measure the half height: where they also see
+    their flats whole and those measure the half height less the same 0.2 mm (a stripped end:
+    both sizes shrink by the coating) they tell nothing (they follow tellers within VOTE_MM);
+    where the flats measure the half width (a quarter off) they flag, unless spared."""
+    rng = np.random.default_rng(6)
+    hw, hh = NEAR_SQUARE
+    half, whole, arc = _stations_seen_from_above(rng, 80, (hh, hh))
+    whole[:, 1] = True
+    half[:, 1] = np.where(arc < 10.0, hh - (hw - hh), hw)
+    spared = arc >= 15.0
+    got = quarter_off(half, whole, arc, NEAR_SQUARE, spared)
+    assert np.array_equal(got, (arc >= 10.0 - VOTE_MM) & ~spared)

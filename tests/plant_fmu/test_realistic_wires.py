@@ -16,6 +16,8 @@ import pytest
 from geometry import accuracy, scanner
 from geometry.analyze import analyze_file
 from geometry.elements import reverse_elements
+from geometry.truth import centerline_rms_mm
+from geometry.wire import scanned_wire
 from plant_fmu import cell, scanning
 
 #: the paper's second wire (demo: 3.20x2.80 r0.7), with its coating
@@ -351,6 +353,7 @@ TORSION_WIRES = {
     "4.50x2.36": accuracy.PAPER_WIRE,
     "3.20x2.80": WIRE,
     "5.00x2.00": {"width_mm": 5.0, "height_mm": 2.0, "edge_radius_mm": 0.6, "coating_mm": 0.1},
+    "3.00x2.80": {"width_mm": 3.0, "height_mm": 2.8, "edge_radius_mm": 0.7, "coating_mm": 0.1},
 }
 
 
@@ -423,3 +426,24 @@ def test_a_torsion_whose_end_the_scan_never_sees_has_that_length_not_measured(
         assert gap["quantity"] == "length_mm" and "standard error" in gap["reason"], gap
     (seen,) = {k - 1, k + 1} - set(unseen)
     assert abs(measured[seen]["length_mm"] - truth[seen]["length_mm"]) < 0.15, measured[seen]
+
+
+@pytest.mark.parametrize(
+    "wire_name, seed",
+    [("3.20x2.80", 7), ("3.20x2.80", 13), ("3.20x2.80", 17), ("3.00x2.80", 10), ("3.00x2.80", 12)],
+)
+def test_a_near_square_torsion_part_s_centerline_lies_on_its_mid_lines(tmp_path, wire_name, seed):
+    """The torsion part on near-square wires (aspect 1.14 and, 3.00 x 2.80, 1.07), realistic
+    scans in which the first section pass fitted a stretch of stations a quarter off, each
+    seeing one face of the pair across its view and moving it in by the wrong half size: the
+    centers there lay hw - hh (0.2 and 0.1 mm) off, and the centerline read 0.053, 0.113, 0.065
+    and 0.060 mm rms (3.00 x 2.80 seed 12: rejected, a straight with one section). The pairs
+    those stations see whole measure the other half size, and they start the next pass a
+    quarter turned: the centerline within issue 9's 0.03 mm rms of the mid-height, mid-width
+    line."""
+    design, _ = accuracy.CASES["torsion_90"]
+    wire = TORSION_WIRES[wire_name]
+    result, _ = scanning.scan_result(design, wire, seed=seed, name="realistic")
+    a = analyze_file(scanner.write_scan(result, tmp_path / "part.stl"), wire=wire)
+    rms = centerline_rms_mm(a.centerline_mm, design, scanned_wire(wire), result.pose)
+    assert rms < 0.03, rms
