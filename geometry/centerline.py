@@ -10,8 +10,10 @@
 6. The straights' section from the stations that see both sides of a dimension (else the
    nominal wire's), and the edge radius from their corners.
 7. The orientation of every section (width axis a_w, height axis a_h = t x a_w).
-8. An interpolating cubic spline through the kept section centers (it smooths nothing: across
-   a stretch no view sees it carries the curvature of the centers at its ends).
+8. An interpolating cubic spline through the kept section centers (it smooths nothing); a gap
+   longer than 1 mm whose sides are in line is bridged first by a cubic tangent to them
+   (:func:`geometry.course.bridge_straight_gaps`): the spline alone carries the curvature of
+   the centers at its ends across it.
 9. End sections closer than END_TRIM_MM to the end face are replaced by the leg's tangent line;
    the end itself is where the surface samples along that line stop (:mod:`geometry.leg_ends`).
 
@@ -29,6 +31,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from geometry.bend_axes import continuous_angles
+from geometry.course import bridge_straight_gaps
 from geometry.curve import arc_length, derivatives, transport_frame
 from geometry.cuts import cut
 from geometry.errors import ScanError
@@ -319,17 +322,20 @@ def _stations(p: SectionPass, out_pts: np.ndarray, arc_u: np.ndarray) -> Station
 
 
 def _spline(full: np.ndarray, spacing_mm: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Step 8: a cubic interpolating spline through the points full (k, 3) mm by arc length,
+    """Step 8: a cubic interpolating spline through the points full (k, 3) mm by arc length
+    (a long gap in a straight bridged first: :func:`geometry.course.bridge_straight_gaps`),
     sampled about spacing_mm apart. Returns (points (n, 3) mm, arc of full (k,) mm, arc of the
     samples (n,) mm)."""
     from scipy.interpolate import make_interp_spline
 
-    arc_f = arc_length(full)
-    ok = np.r_[True, np.diff(arc_f) > 1e-6]
-    spl = make_interp_spline(arc_f[ok], full[ok], k=3)
-    n_out = max(int(round(arc_f[-1] / spacing_mm)), 4)
-    arc_u = np.linspace(0.0, arc_f[-1], n_out + 1)
-    return spl(arc_u), arc_f, arc_u
+    # a long gap in a straight is bridged by a cubic tangent to its sides, not by the spline
+    dense, at = bridge_straight_gaps(full, spacing_mm)
+    arc_d = arc_length(dense)
+    ok = np.r_[True, np.diff(arc_d) > 1e-6]
+    spl = make_interp_spline(arc_d[ok], dense[ok], k=3)
+    n_out = max(int(round(arc_d[-1] / spacing_mm)), 4)
+    arc_u = np.linspace(0.0, arc_d[-1], n_out + 1)
+    return spl(arc_u), arc_d[at], arc_u
 
 
 def centerline_from_points(

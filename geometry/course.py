@@ -4,18 +4,30 @@ A section pass fits every station, but not every fit is a section of this wire: 
 keeps the stations whose section angle follows the valid ones' (a near-square section fitted
 turned by a quarter is not), :func:`on_course` those whose center lies on the smooth course of
 their neighbours; :func:`fill_gaps` makes the next pass's polyline from the valid centers, a gap
-of invalid ones bridged by a cubic tangent to the course on both sides. All lengths mm.
+of invalid ones bridged by a cubic tangent to the course on both sides; :func:`bridge_straight_gaps`
+bridges the finished centerline's long gaps in a straight the same way. All lengths mm.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from geometry.curve import arc_length
+from geometry.elements import fit_line
 from geometry.smoothing import savgol
 
 #: a gap of invalid cuts up to this long is bridged by a cubic, a longer one by the last course
 #: (8 mm kept a tight bend's 9 mm gap on the box passes' course, 0.7 to 0.9 mm off the wire)
 HERMITE_MAX_MM = 12.0
+#: the finished centerline's gaps longer than this are bridged when their sides are in line, mm
+BRIDGE_MM = 1.0
+#: a gap's sides are the lines fitted over this length of centers either side of it, mm
+SIDE_LINE_MM = 2.0
+#: ... in line: within this angle of each other, deg (a gap inside a bend keeps the spline's
+#: curvature: without the bound a spatial part's bend read worse)
+SIDE_TURN_DEG = 5.0
 
 
 def fill_gaps(samples: np.ndarray, centers: np.ndarray, valid: np.ndarray) -> np.ndarray:
@@ -40,13 +52,22 @@ def fill_gaps(samples: np.ndarray, centers: np.ndarray, valid: np.ndarray) -> np
             continue
         t0 = _course_tangent(centers, iv, int(g), -1)
         t1 = _course_tangent(centers, iv, int(g) + 1, +1)
-        p0, p1 = centers[i0], centers[i1]
-        span = float(np.linalg.norm(p1 - p0))
-        u = ((arc[i0 + 1 : i1] - arc[i0]) / max(arc[i1] - arc[i0], 1e-9))[:, None]
-        h00, h10 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u
-        h01, h11 = -2 * u**3 + 3 * u**2, u**3 - u**2
-        out[i0 + 1 - idx[0] : i1 - idx[0]] = h00 * p0 + h10 * span * t0 + h01 * p1 + h11 * span * t1
+        u = (arc[i0 + 1 : i1] - arc[i0]) / max(arc[i1] - arc[i0], 1e-9)
+        out[i0 + 1 - idx[0] : i1 - idx[0]] = hermite(centers[i0], t0, centers[i1], t1, u)
     return out
+
+
+def hermite(
+    p0: np.ndarray, t0: np.ndarray, p1: np.ndarray, t1: np.ndarray, u: np.ndarray
+) -> np.ndarray:
+    """The cubic (Hermite) from p0 (3,) mm to p1 (3,) mm, leaving along the unit direction t0 (3,)
+    and arriving along t1 (3,) (both scaled by the chord), at the parameters u (j,) in (0, 1):
+    points (j, 3) mm."""
+    span = float(np.linalg.norm(p1 - p0))
+    u = u[:, None]
+    h00, h10 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u
+    h01, h11 = -2 * u**3 + 3 * u**2, u**3 - u**2
+    return h00 * p0 + h10 * span * t0 + h01 * p1 + h11 * span * t1
 
 
 def _course_tangent(centers: np.ndarray, iv: np.ndarray, k: int, side: int) -> np.ndarray:
@@ -89,3 +110,36 @@ def on_course(centers: np.ndarray, valid: np.ndarray, spacing_mm: float) -> np.n
         lim = max(6.0 * float(np.median(dev)), 0.04 if win * spacing_mm <= 2.0 else 0.3)
         valid[iv[dev > lim]] = False
     return valid
+
+
+def bridge_straight_gaps(points: np.ndarray, spacing_mm: float) -> tuple[np.ndarray, np.ndarray]:
+    """The ordered centers points (k, 3) mm with a cubic (:func:`hermite`), sampled about
+    spacing_mm apart, across each gap longer than BRIDGE_MM whose sides (lines fitted over
+    SIDE_LINE_MM of centers each side, at least 3) lie within SIDE_TURN_DEG of each other,
+    tangent to them. An interpolating spline through the centers alone carries the curvature
+    of the noisy centers at a gap's ends across it: over 9.5 mm of a straight no view saw it
+    bowed 0.51 mm off the wire, the cubic 0.025 mm.
+
+    Returns (points (j, 3) mm, index (k,) of each input point among them).
+    """
+    arc = arc_length(points)
+    order = np.arange(len(points))
+    inserted = np.zeros(len(points), np.int64)
+    parts, prev = [], 0
+    for g in np.flatnonzero(np.diff(arc) > BRIDGE_MM).tolist():
+        before = points[(arc >= arc[g] - SIDE_LINE_MM) & (order <= g)]
+        after = points[(arc <= arc[g + 1] + SIDE_LINE_MM) & (order > g)]
+        if len(before) < 3 or len(after) < 3:
+            continue
+        t0, t1 = fit_line(before)[1], fit_line(after)[1]
+        if float(t0 @ t1) < math.cos(math.radians(SIDE_TURN_DEG)):
+            continue
+        n = max(math.ceil(float(np.linalg.norm(points[g + 1] - points[g])) / spacing_mm), 2)
+        parts += [
+            points[prev : g + 1],
+            hermite(points[g], t0, points[g + 1], t1, np.arange(1, n) / n),
+        ]
+        inserted[g + 1 :] += n - 1
+        prev = g + 1
+    parts.append(points[prev:])
+    return np.concatenate(parts), order + inserted

@@ -11,11 +11,14 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from geometry import accuracy, scanner
-from geometry.analyze import analyze_file
+from geometry import accuracy, scanner, sweep
+from geometry.analyze import Analysis, analyze_file
 from geometry.elements import reverse_elements
+from geometry.truth import polyline_distance_mm
+from geometry.wire import scanned_wire
 from plant_fmu import cell, scanning
 
 #: the paper's second wire (demo: 3.20x2.80 r0.7), with its coating
@@ -354,14 +357,20 @@ TORSION_WIRES = {
 }
 
 
-def _torsion_part(tmp_path, wire_name: str, seed: int) -> tuple[list[dict], list[dict]]:
+def _torsion_scan(tmp_path, wire_name: str, seed: int) -> tuple[Analysis, np.ndarray]:
     """The torsion part (a 90 deg torsion between two bends) on the wire, realistic scan seed,
-    analyzed with the nominal wire: its measured elements and the design in their direction,
-    the pattern (kinds and axes) checked."""
+    analyzed with the nominal wire: the analysis and the scan's pose (4, 4)."""
     design, _ = accuracy.CASES["torsion_90"]
     wire = TORSION_WIRES[wire_name]
     result, _ = scanning.scan_result(design, wire, seed=seed, name="realistic")
-    a = analyze_file(scanner.write_scan(result, tmp_path / "part.stl"), wire=wire)
+    return analyze_file(scanner.write_scan(result, tmp_path / "part.stl"), wire=wire), result.pose
+
+
+def _torsion_part(tmp_path, wire_name: str, seed: int) -> tuple[list[dict], list[dict]]:
+    """The torsion part's measured elements (:func:`_torsion_scan`) and the design in their
+    direction, the pattern (kinds and axes) checked."""
+    design, _ = accuracy.CASES["torsion_90"]
+    a, _ = _torsion_scan(tmp_path, wire_name, seed)
     truth = reverse_elements(design) if _pattern(a.elements)[1] == "Bw" else design
     assert _pattern(a.elements) == _pattern(truth), _pattern(a.elements)
     return a.elements, truth
@@ -423,3 +432,18 @@ def test_a_torsion_whose_end_the_scan_never_sees_has_that_length_not_measured(
         assert gap["quantity"] == "length_mm" and "standard error" in gap["reason"], gap
     (seen,) = {k - 1, k + 1} - set(unseen)
     assert abs(measured[seen]["length_mm"] - truth[seen]["length_mm"]) < 0.15, measured[seen]
+
+
+def test_a_straight_no_view_sees_for_9_mm_keeps_its_centerline_on_the_wire(tmp_path):
+    """The torsion part on 5.00 x 2.00, realistic scan seed 15: no view sees the section over
+    9.5 mm of the torsion (a straight centerline). The spline through the kept centers alone
+    carried the noisy curvature of the gap's ends across it, 0.51 mm off the wire (centerline
+    RMS 0.096 mm); bridged by a cubic tangent to the lines either side, the centerline is within
+    issue 9's 0.03 mm RMS of the design's mid-height, mid-width line, nowhere 0.1 mm off it."""
+    a, pose = _torsion_scan(tmp_path, "5.00x2.00", 15)
+    design, _ = accuracy.CASES["torsion_90"]
+    line = sweep.centerline(design, scanned_wire(TORSION_WIRES["5.00x2.00"]), step_mm=0.05)
+    truth = line.points_mm @ pose[:3, :3].T + pose[:3, 3]
+    off_mm = polyline_distance_mm(a.centerline_mm, truth)
+    assert float(np.sqrt(np.mean(off_mm**2))) < 0.03, float(np.sqrt(np.mean(off_mm**2)))
+    assert off_mm.max() < 0.1, off_mm.max()
