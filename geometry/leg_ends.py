@@ -29,6 +29,15 @@ CELL_MM = 0.4
 #: the finished centerline's end is as far as this share of the lateral cells reach (see
 #: _cells_top)
 CELLS_SHARE = 0.2
+#: an end face is a sheet of samples this thick, mm
+SHEET_MM = 0.06
+#: ... looked for this far below the finished centerline's end when none is at it, mm (four
+#: spikes on an end face put that end 0.26 mm beyond it)
+FACE_SEARCH_MM = 0.6
+#: ... and taken if fewer than this share of the lateral cells reach 0.1 mm past it (the four
+#: spikes' 23 %; a sheet 0.3 to 0.5 mm inside an unseen end face, the walls' 70 to 90 %: taken,
+#: it read legs 0.19 to 0.30 mm short)
+SPIKE_CELLS_SHARE = 0.4
 
 
 def end_position(
@@ -46,7 +55,9 @@ def end_position(
     Without the section, samples within reach_mm of the line count. With it (aw (3,) width axis,
     ideal (hw, hh, r) mm) only samples on or inside the wire's contour count, so a fragment
     beside the end cannot lengthen the leg. cells_reach: the end as far as CELLS_SHARE of the lateral
-    cells reach, not their median (:func:`_cells_top`).
+    cells reach, not their median (:func:`_cells_top`), and, with no end face there, the densest
+    sheet up to FACE_SEARCH_MM below it, if dense enough for one (:func:`_end_face`) and fewer
+    than SPIKE_CELLS_SHARE of the cells reach past it.
     """
     rel = points - anchor
     proj = rel @ d
@@ -68,13 +79,35 @@ def end_position(
     top = min(_dense_top(np.sort(pr)), _cells_top(uv, pr, CELLS_SHARE if cells_reach else 0.5))
     # an end face (even a partial one) is a dense sheet of samples at the end: its mean is
     # unbiased, while the top quantile of noisy samples sits ~3 sigma beyond the end
-    sheet = pr[pr > top - 0.06]
+    face = _end_face(pr, top)
+    if face is None and cells_reach:
+        # spikes on the end face spread over enough cells put the top on a flank, above it;
+        # a sheet below is the end face only if few cells (the spikes') reach past it
+        band = _densest_band_top(np.sort(pr), top)
+        if np.mean(_cell_tops(uv, pr) > band + 0.1) < SPIKE_CELLS_SHARE:
+            face = _end_face(pr, band)
+    return top if face is None else face
+
+
+def _end_face(pr: np.ndarray, top: float) -> float | None:
+    """The mean position (mm) of the end face whose sheet of projections pr (k,) mm lies in
+    SHEET_MM below top: a sheet denser than the wire's sides 0.2..0.5 mm below it; None if
+    there is none (or it is two layers, e.g. an end face and a spike's base)."""
+    sheet = pr[pr > top - SHEET_MM]
     side = pr[(pr > top - 0.5) & (pr <= top - 0.2)]
-    if len(sheet) > 3.0 * (len(side) * 0.06 / 0.3) + 20:
+    if len(sheet) > 3.0 * (len(side) * SHEET_MM / 0.3) + 20:
         core = sheet[np.abs(sheet - np.median(sheet)) < 0.04]
-        if len(core):  # (none: the sheet is two layers, e.g. an end face and a spike's base)
+        if len(core):
             return float(np.mean(core))
-    return top
+    return None
+
+
+def _densest_band_top(pr: np.ndarray, top: float) -> float:
+    """The upper edge (mm) of the SHEET_MM band with the most of the sorted projections pr (k,)
+    mm, among those in FACE_SEARCH_MM below top (on a 0.01 mm grid)."""
+    upper = np.arange(top - FACE_SEARCH_MM, top + 1e-9, 0.01)
+    count = np.searchsorted(pr, upper, "right") - np.searchsorted(pr, upper - SHEET_MM, "right")
+    return float(upper[int(np.argmax(count))])
 
 
 def _cells_top(uv: np.ndarray, pr: np.ndarray, share: float, cell_mm: float = CELL_MM) -> float:
@@ -84,15 +117,22 @@ def _cells_top(uv: np.ndarray, pr: np.ndarray, share: float, cell_mm: float = CE
     but over a few cells; and a leg seen from above has cells that end early, where a hole, the
     end face cut away or a face no view sees leaves them (their median read 3-D parts' legs up
     to 2.0 mm short: the end 1.9 mm inside the wire's)."""
+    top = _cell_tops(uv, pr, cell_mm)
+    if share == 0.5:
+        return float(np.median(top))
+    return float(np.sort(top)[-max(int(round(share * len(top))), 1)])
+
+
+def _cell_tops(uv: np.ndarray, pr: np.ndarray, cell_mm: float = CELL_MM) -> np.ndarray:
+    """The farthest projection (mm) in each lateral cell (cell_mm square) of the samples at uv
+    (k, 2) mm with projections pr (k,) mm: (c,) for the c cells that hold samples."""
     key = np.floor(uv / cell_mm).astype(np.int64)
     key -= key.min(axis=0)
     # one integer a cell (the same cells as the pairs'; the median takes no order of them)
     _, cell = np.unique(key[:, 0] * (int(key[:, 1].max()) + 1) + key[:, 1], return_inverse=True)
     top = np.full(int(cell.max()) + 1, -np.inf)
     np.maximum.at(top, cell.ravel(), pr)
-    if share == 0.5:
-        return float(np.median(top))
-    return float(np.sort(top)[-max(int(round(share * len(top))), 1)])
+    return top
 
 
 def _dense_top(pr: np.ndarray, band_mm: float = 0.1, count: int = 10) -> float:

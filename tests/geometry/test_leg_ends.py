@@ -51,6 +51,29 @@ def test_a_spike_on_the_end_face_does_not_lengthen_the_leg():
         assert abs(spiked - 5.0) < 0.02, spiked
 
 
+def test_four_spikes_over_a_third_of_the_cells_do_not_lengthen_the_finished_end():
+    """Four spikes on the end face, cones of 80 samples up to 0.9 to 1.2 mm beyond it, reach
+    past it in 34 % of the section's lateral cells (as on a realistic scan's end, 5.00 x 2.00
+    torsion seed 4: 23 %): as far as a fifth of the cells reach is on a spike's flank, 0.37 mm
+    beyond the end; the end face's sheet below it places the finished centerline's end within
+    0.02 mm."""
+    rng = np.random.default_rng(0)
+    pts = _leg_end_samples(rng)
+    cones = []
+    for tip_mm, at in (
+        (1.2, (1.2, 0.5)),
+        (1.0, (-1.2, -0.5)),
+        (1.1, (0.0, 0.6)),
+        (0.9, (1.3, -0.7)),
+    ):
+        u = rng.random(80)
+        spread = (1.0 - u)[:, None] * rng.uniform(-0.6, 0.6, (80, 2))
+        cones.append(np.c_[tip_mm * u, np.array(at) + spread])
+    d, anchor, aw = np.array([1.0, 0.0, 0.0]), np.array([-5.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
+    end = end_position(np.concatenate([pts] + cones), anchor, d, 4.0, aw, (HW, HH, R), True)
+    assert end is not None and abs(end - 5.0) < 0.02, end
+
+
 def test_a_leg_seen_from_above_ends_where_its_surface_ends():
     """A leg seen from above (its lower flat never seen) whose last 2 mm show one flank and a
     part of the upper flat (a hole there, the end face cut away): most of its lateral cells

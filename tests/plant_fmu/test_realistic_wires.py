@@ -447,3 +447,13 @@ def test_a_straight_no_view_sees_for_9_mm_keeps_its_centerline_on_the_wire(tmp_p
     off_mm = polyline_distance_mm(a.centerline_mm, truth)
     assert float(np.sqrt(np.mean(off_mm**2))) < 0.03, float(np.sqrt(np.mean(off_mm**2)))
     assert off_mm.max() < 0.1, off_mm.max()
+
+
+def test_spikes_on_an_end_face_do_not_lengthen_its_leg(tmp_path):
+    """The torsion part on 5.00 x 2.00, realistic scan seed 4: four spikes on the last leg's end
+    face spread its samples over a fifth of the lateral cells, so the end read on a spike's
+    flank, the leg 0.27 mm long. Every straight within issue 9's 0.15 mm."""
+    measured, truth = _torsion_part(tmp_path, "5.00x2.00", 4)
+    for m, d in zip(measured, truth):
+        if d["kind"] == "S":
+            assert abs(m["length_mm"] - d["length_mm"]) < 0.15, (m, d)
