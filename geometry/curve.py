@@ -50,34 +50,33 @@ def derivatives(
 
 def transport_frame(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Rotation-minimizing frame (double reflection) along unit tangents (m, 3) -> e1, e2 = t x e1."""
-    m = len(t)
-    e1 = np.empty_like(t)
     t0 = t[0]
     seed = np.eye(3)[int(np.argmin(np.abs(t0)))]
     r = seed - np.dot(seed, t0) * t0
-    e1[0] = r / np.linalg.norm(r)
-    tl = t.tolist()
-    rx, ry, rz = e1[0]
+    rx, ry, rz = (r / np.linalg.norm(r)).tolist()
+    # what a step does to the tangents does not depend on the frame: for all steps at once
+    # (elementwise, the same floats as a step at a time), the frame's own loop does the rest
+    t_i, t_next = t[:-1], t[1:]
+    # the points' step direction is approximated by the tangents' mean (uniform spacing)
+    v = t_next + t_i
+    c1 = _dots(v, v)
+    with np.errstate(divide="ignore", invalid="ignore"):  # (c1 ~ 0: a step the loop skips)
+        f_t = 2.0 * _dots(v, t_i) / c1
+    # the plane of the second reflection: normal to t_{i+1} - (t_i reflected in v's plane)
+    w = t_next - (t_i - f_t[:, None] * v)
+    c2 = _dots(w, w)
     out = [(rx, ry, rz)]
     # a loop over centerline samples (not vertices): ~1000 steps of float arithmetic
-    for i in range(m - 1):
-        tx, ty, tz = tl[i]
-        ux, uy, uz = tl[i + 1]
-        # the points' step direction is approximated by the tangents' mean (uniform spacing)
-        vx, vy, vz = ux + tx, uy + ty, uz + tz
-        c1 = vx * vx + vy * vy + vz * vz
-        if c1 < 1e-12:
+    steps = zip(v.tolist(), c1.tolist(), w.tolist(), c2.tolist(), t_next.tolist())
+    for (vx, vy, vz), c1_i, (wx, wy, wz), c2_i, (ux, uy, uz) in steps:
+        if c1_i < 1e-12:
             out.append((rx, ry, rz))
             continue
-        # reflect in the plane normal to v, then in the plane normal to (t_{i+1} - t_i reflected)
-        f = 2.0 * (vx * rx + vy * ry + vz * rz) / c1
+        # reflect in the plane normal to v, then in the plane normal to w
+        f = 2.0 * (vx * rx + vy * ry + vz * rz) / c1_i
         rlx, rly, rlz = rx - f * vx, ry - f * vy, rz - f * vz
-        f = 2.0 * (vx * tx + vy * ty + vz * tz) / c1
-        tlx, tly, tlz = tx - f * vx, ty - f * vy, tz - f * vz
-        wx, wy, wz = ux - tlx, uy - tly, uz - tlz
-        c2 = wx * wx + wy * wy + wz * wz
-        if c2 > 1e-24:
-            f = 2.0 * (wx * rlx + wy * rly + wz * rlz) / c2
+        if c2_i > 1e-24:
+            f = 2.0 * (wx * rlx + wy * rly + wz * rlz) / c2_i
             rx, ry, rz = rlx - f * wx, rly - f * wy, rlz - f * wz
         else:
             rx, ry, rz = rlx, rly, rlz
@@ -89,3 +88,9 @@ def transport_frame(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         out.append((rx, ry, rz))
     e1 = np.asarray(out)
     return e1, np.cross(t, e1)
+
+
+def _dots(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise dot products (m,) of a, b (m, 3), summed left to right as Python sums
+    ``ax * bx + ay * by + az * bz``."""
+    return (a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1]) + a[:, 2] * b[:, 2]
