@@ -71,21 +71,34 @@ def _corner_normals(
     area-weighted mean of the faces around each, area-weighted face normals (f, 3) float32 whose
     length is twice the face's area, the corners (v, 3) float32 mm: the mesh's vertices that
     faces use), computed in chunks (no (f, 3, 3) copy)."""
-    ids = tri.vertex_ids()
+    ids, last = tri.vertex_ids()
     n_v = int(ids.max()) + 1
     normals = np.empty((tri.n_faces, 3), np.float32)
-    vertices = np.zeros((n_v, 3), np.float32)
-    used = np.zeros(n_v, bool)
+    if last is None:  # indexed faces: the vertices they use
+        used = np.bincount(ids.ravel(), minlength=n_v) > 0
+        vertices = np.asarray(tri.vertices[:n_v], np.float32)[used]
+    else:  # a soup: each vertex is its last corner (every id is used)
+        vertices = np.empty((n_v, 3), np.float32)
     for i, c in tri.blocks(_AREA_CHUNK):
-        normals[i : i + len(c)] = np.cross(c[:, 1] - c[:, 0], c[:, 2] - c[:, 0])
-        vertices[ids[i : i + len(c)].ravel()] = c.reshape(-1, 3)
-        used[ids[i : i + len(c)].ravel()] = True
+        _face_normals(c, normals[i : i + len(c)])
+        if last is not None:
+            pick = last[3 * i : 3 * (i + len(c))]
+            vertices[ids[i : i + len(c)].ravel()[pick]] = c.reshape(-1, 3)[pick]
     corner_n = np.zeros((n_v, 3), np.float32)
     for k in range(3):  # each corner adds its face's normal to its vertex
         for j in range(3):
             corner_n[:, j] += np.bincount(ids[:, k], weights=normals[:, j], minlength=n_v)
     corner_n /= np.maximum(rows.norm(corner_n), 1e-30)[:, None]
-    return ids, corner_n, normals, vertices[used]
+    return ids, corner_n, normals, vertices
+
+
+def _face_normals(c: np.ndarray, out: np.ndarray) -> None:
+    """Into out (k, 3): the faces' normals of corners c (k, 3, 3), ``np.cross(c1 - c0, c2 -
+    c0)`` as numpy makes it (a1 b2 - a2 b1, ...), a coordinate at a time on (k,) columns."""
+    cc = _columns(c)
+    a, b = cc[1] - cc[0], cc[2] - cc[0]
+    for j, (k, m) in enumerate(((1, 2), (2, 0), (0, 1))):
+        out[:, j] = a[k] * b[m] - a[m] * b[k]
 
 
 def face_weights(ids: np.ndarray, corner_n: np.ndarray, normals: np.ndarray) -> np.ndarray:
@@ -147,22 +160,37 @@ def _lifted(
 ) -> np.ndarray:
     """The samples (k, 3) mm at barycentric w (k, 3) in the faces fid (k,) int, sorted, lifted
     toward the corners' normals (:func:`surface_samples`; ids, corner_n, normals as
-    :func:`_corner_normals` gives them)."""
-    c = tri.corners(fid)
-    p = np.einsum("nk,nkj->nj", w, c)
-    n = np.take(corner_n, rows.take(ids, fid), axis=0)  # (n, 3, 3): the corners' normals
+    :func:`_corner_normals` gives them). Worked a coordinate at a time on (k,) columns (the
+    same sums in the same order as row-wise: (a0 b0 + a1 b1) + a2 b2; strided (k, 3, 3) rows
+    cost twice as much)."""
+    c = _columns(tri.corners(fid))  # (3 corners, 3 coordinates, k)
+    wk = np.ascontiguousarray(w.T)
+    p = wk[0] * c[0]
+    p += wk[1] * c[1]
+    p += wk[2] * c[2]
+    n = _columns(np.take(corner_n, rows.take(ids, fid), axis=0))  # the corners' normals
     # Phong: the mean of the point's projections onto the corners' tangent planes; only on
     # small faces off no crease (a long sliver lies on a flat, and a normal averaged across a
     # crease or an end face's edge says nothing of the surface inside the face)
-    face_n = rows.take(normals, fid)
-    face_n = face_n / np.maximum(rows.norm(face_n), 1e-30)[:, None]
-    edge = np.maximum.reduce([rows.norm(c[:, k] - c[:, k - 1]) for k in range(3)])
-    smooth = (np.einsum("nkj,nj->nk", n, face_n).min(axis=1) > PHONG_CREASE) & (
-        edge < PHONG_EDGE_MM
-    )
-    off = -np.stack([rows.dot(p - c[:, k], n[:, k]) for k in range(3)], 1)
-    lift = np.einsum("nk,nkj->nj", w, off[..., None] * n)
-    return p + PHONG * lift * smooth[:, None]
+    face_n = np.ascontiguousarray(rows.take(normals, fid).T)
+    face_n = face_n / np.maximum(np.sqrt(_dot(face_n, face_n)), 1e-30)
+    edge = np.maximum.reduce([np.sqrt(_dot(e, e)) for e in (c[k] - c[k - 1] for k in range(3))])
+    crease = np.minimum.reduce([_dot(n[k], face_n) for k in range(3)])
+    smooth = (crease > PHONG_CREASE) & (edge < PHONG_EDGE_MM)
+    lift = np.zeros_like(p)
+    for k in range(3):
+        lift += wk[k] * (-_dot(p - c[k], n[k]) * n[k])
+    return np.ascontiguousarray((p + PHONG * lift * smooth).T)
+
+
+def _columns(a: np.ndarray) -> np.ndarray:
+    """(k, 3, 3) rows -> (3, 3, k) contiguous columns."""
+    return np.ascontiguousarray(a.transpose(1, 2, 0))
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Dot products (k,) of columns a, b (3, k), summed as ``rows.dot`` sums."""
+    return (a[0] * b[0] + a[1] * b[1]) + a[2] * b[2]
 
 
 def _mesh_file(src: Source) -> readers.Triangles:

@@ -81,13 +81,14 @@ class Triangles:
                 release(self.data, self.offset + 50 * i, self.offset + 50 * (i + len(block)))
             yield i, block
 
-    def vertex_ids(self) -> np.ndarray:
+    def vertex_ids(self) -> tuple[np.ndarray, np.ndarray | None]:
         """(f, 3) int32 ids of the faces' corners, equal ids for equal corners (a soup's shared
         corners are bit-identical: hashed a chunk at a time, then numbered by sorting one of
         _PARTS key ranges at a time, so the sort's memory is a fraction of the file's; a hash
-        collision merely merges two corners' normals)."""
+        collision merely merges two corners' normals), and of a soup (3 f,) bool the corner that
+        stands for its id's vertex (its last, in the faces' order; None for indexed faces)."""
         if self.faces is not None:
-            return np.asarray(self.faces, dtype=np.int32)
+            return np.asarray(self.faces, dtype=np.int32), None
         key = np.empty(3 * self.n_faces, np.uint64)
         for i, bits in self.blocks(_CHUNK_FACES):
             b = bits.reshape(-1, 3).view(np.uint32).astype(np.uint64)
@@ -95,6 +96,7 @@ class Triangles:
                 (b[:, 0] << np.uint64(32)) ^ (b[:, 1] << np.uint64(11)) ^ (b[:, 2] * _MIX)
             )
         ids = np.empty(len(key), np.int32)
+        last = np.zeros(len(key), bool)
         next_id = 0
         part = (key >> np.uint64(64 - _PART_BITS)).astype(np.uint8)
         for p in range(1 << _PART_BITS):
@@ -105,7 +107,9 @@ class Triangles:
             new = np.r_[True, ks[1:] != ks[:-1]] if len(ks) else np.zeros(0, bool)
             ids[where] = next_id + np.cumsum(new, dtype=np.int32) - 1
             next_id += int(new.sum())
-        return ids.reshape(-1, 3)
+            if len(where):
+                last[np.maximum.reduceat(where, np.flatnonzero(new))] = True
+        return ids.reshape(-1, 3), last
 
     def indexed(self) -> tuple[np.ndarray, np.ndarray]:
         """Vertices (v, 3) float32 and faces (f, 3) int64 (a soup: three vertices per face)."""
