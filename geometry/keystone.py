@@ -420,7 +420,8 @@ def coverage(
 
 
 def fit_edge_radius(
-    uv: np.ndarray,
+    q: np.ndarray,
+    feature: np.ndarray,
     sec: np.ndarray,
     k: Keystones,
     sides: np.ndarray,
@@ -431,13 +432,12 @@ def fit_edge_radius(
     """The part's one edge radius (mm) for the stations' poses and shapes k fixed: a robust
     Gauss-Newton, from r0, on the points of the corner arcs whose two sides the station saw
     (sides (n_sec, 4) bool, :class:`Coverage`; an arc alone trades its radius against the
-    unseen side's position), at most max_points of the points uv (m, 2) mm of stations sec."""
-    if len(uv) > max_points:
-        pick = np.linspace(0, len(uv) - 1, max_points).astype(int)
-        uv, sec = uv[pick], sec[pick]
-    q = frame_points(uv, k.center, k.theta, sec)[0]
+    unseen side's position), at most max_points of the points q (m, 2) mm in the frames of
+    their stations sec (feature (m,): their places on the keystones with r0, :class:`Distance`)."""
+    if len(q) > max_points:
+        pick = np.linspace(0, len(q) - 1, max_points).astype(int)
+        q, feature, sec = q[pick], feature[pick], sec[pick]
     r = float(r0)
-    feature = keystone_distance(q, k.shape, sec, r, jacobian=False).feature
     corner = np.clip(feature - 4, 0, 3)
     both = sides[sec, corner] & sides[sec, (corner + 1) % 4]
     arc = (feature >= 4) & both

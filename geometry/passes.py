@@ -26,6 +26,7 @@ from geometry.errors import ScanError
 from geometry.faces import MIN_POOLED, by_faces
 from geometry.keystone import (
     Coverage,
+    Distance,
     Keystones,
     coverage,
     fit_edge_radius,
@@ -277,7 +278,7 @@ def section_pass(
     fit, q, dist = result.stations, result.q, result.dist
     # what was seen: points near the contour (a bent wire's edges are no model's arcs)
     cov = coverage(dist, c.sec, fit.shape, r, np.abs(dist.sd) < 0.15)
-    reference, from_nominal = _reference(c, fit, cov, s, nominal, final, name)
+    reference, from_nominal = _reference(c, fit, q, dist, cov, s, nominal, final, name)
     # the frame and center by the faces (mid-width between the flanks, mid-height between the
     # flats), not by the edges' arcs
     h_bend = _h_bend(turning, c.width_axes(fit.theta), c.t, c.spacing_mm)
@@ -358,6 +359,8 @@ def _few_sections_reason(cov: Coverage, name: str) -> str:
 def _reference(
     c: Cuts,
     fit: Keystones,
+    q: np.ndarray,
+    dist: Distance,
     cov: Coverage,
     start: Start,
     nominal: Section | None,
@@ -367,7 +370,8 @@ def _reference(
     """The straights' section (hw, hh, r) mm: each half size the median over the straight
     stations that see both of its sides; one never seen is the nominal's (or, before the final
     pass, the start's; in the final pass without a nominal: ScanError). The edge radius is
-    fitted on the straight stations' corners (when the start says so)."""
+    fitted on the straight stations' corners (when the start says so), off the fit's points q
+    (m, 2) mm in the stations' frames and their distances dist."""
     previous = start.reference
     straight = (np.linalg.norm(c.curvature, axis=1) < STRAIGHT_KAPPA) & (fit.inliers >= 8)
     sizes, from_nominal = [], []
@@ -393,7 +397,7 @@ def _reference(
     k = Keystones(fit.center, fit.theta, fit.shape, fit.rms, fit.inliers)
     r = previous[2]
     if start.fit_radius and pts.sum() > 200:
-        r = fit_edge_radius(c.uv[pts], c.sec[pts], k, cov.sides, r)
+        r = fit_edge_radius(q[pts], dist.feature[pts], c.sec[pts], k, cov.sides, r)
     return (sizes[0], sizes[1], r), tuple(from_nominal)
 
 
