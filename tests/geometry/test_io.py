@@ -85,3 +85,29 @@ def test_a_binary_cloud_carries_every_point_a_text_cloud_its_budget(tmp_path, na
     few = binary_cloud(tmp_path / name, max_points=3000)
     assert few is not None and 2900 < len(few) <= 3000
     assert {tuple(p) for p in few.astype(np.float64).tolist()} <= rows
+
+
+def test_mesh_samples_lie_where_the_phong_rule_puts_them(result):
+    """A sample at barycentric w in a face moves toward its corners' normals n_k by PHONG times
+    the w-weighted mean of its projections onto their tangent planes (faces on no crease and
+    shorter than PHONG_EDGE_MM); worked a coordinate at a time, the same floats as row by row."""
+    from geometry import io, readers
+
+    mesh = result.mesh
+    tri = readers.Triangles(np.asarray(mesh.vertices, np.float32), np.asarray(mesh.faces))
+    ids, corner_n, normals, _ = io._corner_normals(tri)
+    rng = np.random.default_rng(0)
+    fid = np.sort(rng.integers(0, len(mesh.faces), 4000))
+    w = rng.dirichlet(np.ones(3), 4000)
+    c = tri.corners(fid)
+    p = np.einsum("nk,nkj->nj", w, c)
+    n = corner_n[ids[fid]]
+    face_n = normals[fid] / np.linalg.norm(normals[fid], axis=1, keepdims=True)
+    edge = np.max([np.linalg.norm(c[:, k] - c[:, k - 1], axis=1) for k in range(3)], axis=0)
+    smooth = (np.einsum("nkj,nj->nk", n, face_n).min(1) > io.PHONG_CREASE) & (
+        edge < io.PHONG_EDGE_MM
+    )
+    off = -np.stack([np.einsum("nj,nj->n", p - c[:, k], n[:, k]) for k in range(3)], 1)
+    want = p + io.PHONG * np.einsum("nk,nkj->nj", w, off[..., None] * n) * smooth[:, None]
+    got = io._lifted(tri, fid, w, ids, corner_n, normals)
+    assert smooth.mean() > 0.5 and np.abs(got - want).max() < 1e-12
