@@ -22,18 +22,21 @@ faces seen their mean cancels it.
 The fit (:func:`_revolution_fit`): the flat's radius, one radius per thin bin of the edge arcs
 and the axis' position in the bend plane, robust Gauss-Newton started about the fillet's center
 (the radii first, the axis held, so that outliers are out before it moves; its steps bounded:
-a 30 deg arc pins the axis along its bisector only by its sagitta). The bend's radius
-(:func:`combined`) is the inverse-variance mean of the fillet's and the faces' readings, each
+a 30 deg arc pins the axis along its bisector only by its sagitta), and with them the step
+of a registration seam where a face passes from one view to the next along the arc and the
+residuals show it (:mod:`geometry.face_seams`). The bend's radius (:func:`combined`) is
+the inverse-variance mean of the fillet's and the faces' readings, each
 with what its own fit does not see: a read of a bend's curvature is one of a sagitta, theta^2 / 8
 of the radius (0.034 at 30 deg), so micrometres of the face's position across its arc are a
-tenth of a millimetre of radius. For the faces that is a step of the views' seams along the arc
-(FACE_SHALLOW_MM; on the realistic profile's 30 deg bends their error ran to twice their fit's
-own); for the fillet of a bend whose centerline was placed from one face of the pair in its
-plane, the half thinning that moves that centerline across the arc and not along the lines
-(FILLET_OFFSET_MM), 28 times larger at 30 deg: there the fillet read 0.4 to 0.9 mm off where its
-fit said 0.1. A radius whose standard error so taken is above MAX_RADIUS_SE_MM is not
-measured (:func:`geometry.analyze._covered`), nor the lengths of its straights, which end at
-the tangent points of the fillet of that radius on the two lines (:func:`tangent_points`).
+tenth of a millimetre of radius. For the faces that is what the seams' steps the fit did not
+find and the face's waviness add (FACE_SHALLOW_MM), and the half thinning a face read alone
+carries (FACE_ONE_FACE_MM); for the fillet of a bend whose centerline was placed from one face
+of the pair in its plane, the half thinning that moves that centerline across the arc and not
+along the lines (FILLET_OFFSET_MM), 28 times larger at 30 deg: there the fillet read 0.4 to 0.9
+mm off where its fit said 0.1. A radius whose standard error so taken is above
+MAX_RADIUS_SE_MM is not measured (:func:`geometry.analyze._covered`), nor the lengths of its
+straights, which end at the tangent points of the fillet of that radius on the two lines
+(:func:`tangent_points`).
 """
 
 from __future__ import annotations
@@ -43,6 +46,8 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+from geometry.face_seams import arc_step
 
 if TYPE_CHECKING:
     from geometry.centerline import WireCenterline
@@ -60,15 +65,20 @@ CLIP_SD = 3.5
 MAX_AXIS_SHIFT_MM = 3.0
 #: the most one Gauss-Newton step moves the axis, mm
 MAX_STEP_MM = 0.3
-#: what a face's radius carries beyond its fit's own error, mm: the half thinning in the
-#: bending plane (up to 0.03 mm in the FE relation's bends) ...
+#: what a face's radius carries beyond its fit's own error, mm, read off both faces of the pair
+#: (their half thinnings cancel; measured, independent scan generators, realistic profile, the
+#: paper part's 60 deg bends at full density, 90 scans: an rms error of 0.011 to 0.014 mm where
+#: the fits' own said 0.005) ...
 FACE_SYSTEMATIC_MM = 0.01
-#: ... and what the views' seams and the face's waviness add at a bend of 30 deg, mm, falling as
-#: 1 / theta^4 (measured, independent scan generators: on the realistic profile's 30 deg bends
-#: the face's error had an sd of 0.09 mm where its fit's own said 0.05; on the paper part's
-#: 60 deg bends it kept within its fit's, and 0.018 mm more, a sagitta's 1 / theta^2, read the
-#: paper part's radii up to 0.006 mm worse)
-FACE_SHALLOW_MM = 0.07
+#: ... read off one face, mm: its half thinning in the bending plane (up to 0.03 mm in the FE
+#: relation's bends; the 3-D part's 45 to 75 deg bends, 90 scans: 0.015 to 0.026 mm where the
+#: fits' own said 0.006 to 0.012) ...
+FACE_ONE_FACE_MM = 0.015
+#: ... and what the views' seams the fit did not find (:mod:`geometry.face_seams`) and the face's
+#: waviness add at a bend of 30 deg, mm, falling as 1 / theta^4 (the 3-D part's 30 deg bend at
+#: full density, 90 scans: an rms error of 0.057 mm where its fit's own said 0.046; with 0.07,
+#: the area samples' figure, the bend's reported standard errors ran 1.4 times its errors)
+FACE_SHALLOW_MM = 0.025
 #: how far (mm) the arc of a bend's centerline placed from one face of the pair in its plane
 #: may sit off the lines' fillet beyond what its fit sees (the half thinning the fillet's free
 #: offset did not take), a radius error 1 / (1 / cos(theta / 2) - 1) times larger (0.2 mm at
@@ -236,44 +246,90 @@ def _revolution_fit(
     mm the points in the bend plane (about the fillet's center), normal (m, 2) their section's
     normal in (r, z), z (m,) mm across the plane, col (m,) their bins (:func:`_face_bins`).
     Every bin lies at one distance along its normal (eliminated); Gauss-Newton moves the axis
-    (its steps bounded), residuals beyond CLIP_SD robust standard deviations left out; {}
-    where the axis runs off."""
+    (its steps bounded), residuals beyond CLIP_SD robust standard deviations left out; then,
+    with one face's flat read, a registration seam's step along the arc where the residuals
+    show one (:func:`geometry.face_seams.arc_step`), fitted with the axis. {} where the axis runs off."""
     flats = {k: col == _flat_bin(k) for k in (0, 1)}
     flats = {k: f for k, f in flats.items() if f.sum() >= MIN_FLAT_POINTS}
     if not flats:
         return {}
     _, col = np.unique(col, return_inverse=True)
-    k = int(col.max()) + 1
-    c, use = np.zeros(2), np.ones(len(q), bool)
-    for it in range(8):
-        res, ju, _ = _projected(q, normal, z, col, k, c, use)
-        if it > 0:  # the axis held at first: the outliers go before it moves
-            a = ju[use]
-            step = -np.linalg.solve(a.T @ a, a.T @ res[use])
-            shift = float(np.linalg.norm(step))
-            if shift > MAX_STEP_MM:  # a trust region: one step moves the axis at most so far
-                step *= MAX_STEP_MM / shift
-            c = c + step
-            if not np.all(np.isfinite(c)) or np.linalg.norm(c) > MAX_AXIS_SHIFT_MM:
-                return {}
-            res, ju, _ = _projected(q, normal, z, col, k, c, use)
-        sd = max(1.4826 * float(np.median(np.abs(res[use]))), 1e-3)
-        use = np.abs(res) < CLIP_SD * sd
-    res, ju, dist = _projected(q, normal, z, col, k, c, use)
-    n = int(use.sum())
-    var = float(np.sum(res[use] ** 2)) / max(n - (2 + k), 1)
-    cov = np.linalg.inv(ju[use].T @ ju[use]) * var
+    fit = _axis_fit(q, normal, z, col, None)
+    if fit is None:
+        return {}
+    # a seam's step where one face's flat is read (both: each face has views of its own, and
+    # their mean halves what a step on one does)
+    step = arc_step(q, normal, col, fit) if len(flats) == 1 else None
+    if step is not None:
+        try:
+            fit = _axis_fit(q, normal, z, col, step) or fit
+        except np.linalg.LinAlgError:  # the step no other than a bin's own distance
+            pass
     out = {}
     for face, flat in flats.items():
-        f = flat & use
+        f = flat & fit.use
         if f.sum() < MIN_FLAT_POINTS // 2:
             continue
-        # the flat's radius: its points' mean radius, and the axis' own error through it
-        d = q[f] - c
+        # the flat's radius: its points' mean radius less their step, and the errors of the
+        # axis and the step through it
+        d = q[f] - fit.c
         g = -np.mean(d / np.linalg.norm(d, axis=1)[:, None], axis=0)
-        se2 = var / int(f.sum()) + float(g @ cov @ g)
-        out[face] = (float(abs(dist[col[np.flatnonzero(f)[0]]])), math.sqrt(se2), n)
+        if fit.step is not None:
+            g = np.concatenate([g, -np.mean(fit.step[f], axis=0) * np.sign(normal[f][0, 0])])
+        se2 = fit.var / int(f.sum()) + float(g @ fit.cov @ g)
+        out[face] = (float(abs(fit.dist[col[np.flatnonzero(f)[0]]])), math.sqrt(se2), fit.n)
     return out
+
+
+@dataclass(frozen=True)
+class AxisFit:
+    """A revolution fit about one axis: c (2,) mm its position in the bend plane, t (p,) mm the
+    seam step's size (none: empty), step (m, p) its regressors or None, use (m,) the points
+    kept, res (m,) their residuals, jac (m, 2 + p) the residuals' derivative by (c, t), dist
+    (k,) mm the bins' distances, var mm^2 the residuals' variance, cov the parameters'
+    covariance, n the points used."""
+
+    c: np.ndarray
+    t: np.ndarray
+    step: np.ndarray | None
+    use: np.ndarray
+    res: np.ndarray
+    jac: np.ndarray
+    dist: np.ndarray
+    var: float
+    cov: np.ndarray
+    n: int
+
+
+def _axis_fit(
+    q: np.ndarray, normal: np.ndarray, z: np.ndarray, col: np.ndarray, step: np.ndarray | None
+) -> AxisFit | None:
+    """Robust Gauss-Newton for the axis (and a seam's step of the points step (m, p) mm per mm
+    of its size, or None) about the bins col (m,) of points q (m, 2), normal (m, 2), z (m,):
+    the axis held at first so that the outliers go before it moves, its steps bounded; None
+    where it runs off."""
+    k = int(col.max()) + 1
+    p = 0 if step is None else step.shape[1]
+    c, t, use = np.zeros(2), np.zeros(p), np.ones(len(q), bool)
+    for it in range(8):
+        res, ju, _ = _projected(q, normal, z, col, k, c, use, step, t)
+        if it > 0:  # the axis held at first: the outliers go before it moves
+            a = ju[use]
+            delta = -np.linalg.solve(a.T @ a, a.T @ res[use])
+            shift = float(np.linalg.norm(delta[:2]))
+            if shift > MAX_STEP_MM:  # a trust region: one step moves the axis at most so far
+                delta *= MAX_STEP_MM / shift
+            c, t = c + delta[:2], t + delta[2:]
+            if not np.all(np.isfinite(c)) or np.linalg.norm(c) > MAX_AXIS_SHIFT_MM:
+                return None
+            res, ju, _ = _projected(q, normal, z, col, k, c, use, step, t)
+        sd = max(1.4826 * float(np.median(np.abs(res[use]))), 1e-3)
+        use = np.abs(res) < CLIP_SD * sd
+    res, ju, dist = _projected(q, normal, z, col, k, c, use, step, t)
+    n = int(use.sum())
+    var = float(np.sum(res[use] ** 2)) / max(n - (2 + p + k), 1)
+    cov = np.linalg.inv(ju[use].T @ ju[use]) * var
+    return AxisFit(c, t, step, use, res, ju, dist, var, cov, n)
 
 
 def _projected(
@@ -284,19 +340,25 @@ def _projected(
     k: int,
     c: np.ndarray,
     use: np.ndarray,
+    step: np.ndarray | None = None,
+    t: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """About an axis at c (2,) mm: the points' residuals (m,) along their normals (m, 2) in
-    (r, z) from their bin's mean distance (bins col (m,) of k; means over the used points),
-    the residuals' derivative (m, 2) by c with the bins' distances eliminated, and the bins'
-    distances (k,), mm (a flat of the inner face: minus its radius)."""
+    """About an axis at c (2,) mm, a seam's step t (p,) mm taken out along step (m, p): the
+    points' residuals (m,) along their normals (m, 2) in (r, z) from their bin's mean distance
+    (bins col (m,) of k; means over the used points), the residuals' derivative (m, 2 + p) by
+    (c, t) with the bins' distances eliminated, and the bins' distances (k,), mm (a flat of the
+    inner face: minus its radius)."""
     d = q - c
     r = np.linalg.norm(d, axis=1)
     val = normal[:, 0] * r + normal[:, 1] * z
     jac = -normal[:, :1] * d / r[:, None]
+    if step is not None and t is not None:
+        val = val - step @ t
+        jac = np.concatenate([jac, -step], 1)
     w = use.astype(float)
     count = np.maximum(np.bincount(col, w, k), 1.0)
     dist = np.bincount(col, w * val, k) / count
-    j_mean = np.stack([np.bincount(col, w * jac[:, j], k) / count for j in range(2)], 1)
+    j_mean = np.stack([np.bincount(col, w * jac[:, j], k) / count for j in range(jac.shape[1])], 1)
     return val - dist[col], jac - j_mean[col], dist
 
 
@@ -318,7 +380,8 @@ def combined(
     if face is None or not (se_mm > 0):
         return radius_mm, se_line, "centerline"
     w_line = 1.0 / se_line**2
-    w_face = 1.0 / (face.se_mm**2 + FACE_SYSTEMATIC_MM**2 + face_sys**2)
+    one = FACE_SYSTEMATIC_MM if face.faces == "both" else FACE_ONE_FACE_MM
+    w_face = 1.0 / (face.se_mm**2 + one**2 + face_sys**2)
     mean = (w_line * radius_mm + w_face * face.radius_mm) / (w_line + w_face)
     return mean, 1.0 / math.sqrt(w_line + w_face), "centerline+face"
 

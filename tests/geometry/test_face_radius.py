@@ -1,6 +1,7 @@
 """A bend's inner radius read off its seen faces (geometry.face_radius), on a bend swept by the
 synthetic generator (geometry.sweep with geometry.deformed_wire: a thinned, keystoned section),
-its surface sampled with noise; the fit starts from a fillet center and radius 0.3 mm off, as a
+its surface sampled with noise, a registration seam where asked by geometry.views' rigid
+motion of a view; the fit starts from a fillet center and radius 0.3 mm off, as a
 centerline placed from one face leaves them. Truth: the design's inner radius (the centerline
 radius minus half the straights' extent) and the generator's faces."""
 
@@ -23,6 +24,7 @@ from geometry.face_radius import (
     tangent_points,
 )
 from geometry.sweep import centerline, sweep_mesh
+from geometry.views import apply_registration
 from tests.geometry.geomkit import WIRE_MM
 
 R_MM, ANGLE_DEG, EXTENT_FACTOR = 3.0, 30.0, 0.99
@@ -103,6 +105,47 @@ def test_a_scan_at_full_density_reads_as_its_bends_share(surface):
     got = near(whole, c, 5.0)
     inside = np.linalg.norm(whole.astype(float) - c, axis=1) < 5.0
     assert got.dtype == np.float64 and np.array_equal(got, whole[inside].astype(float))
+
+
+def _seamed(points: np.ndarray, bend: dict, at_deg: float, shift_mm: float) -> np.ndarray:
+    """The points with those beyond at_deg of the arc from a second view: a registration error
+    (geometry.views) that moves them rigidly by shift_mm along the arc's radius there."""
+    c, d, b = (np.asarray(bend[k]) for k in ("center_mm", "d", "b"))
+    t1 = np.cross(d, b)  # along the first leg; -d points from the center to the entry
+    rel = points - c
+    phi = np.degrees(np.arctan2(rel @ t1, rel @ -d))
+    mid = math.radians(0.5 * (at_deg + ANGLE_DEG))
+    radial = -math.cos(mid) * d + math.sin(mid) * t1
+    view = ((phi > at_deg) & (phi < ANGLE_DEG + 30.0)).astype(int)
+    return apply_registration(
+        points, view, [(np.eye(3), np.zeros(3)), (np.eye(3), shift_mm * radial)]
+    )
+
+
+@pytest.mark.parametrize("outer", [True, False])
+def test_a_registration_seam_along_the_arc_is_taken_out(surface, outer):
+    """One face seen by two views that meet at 21 of the arc's 30 deg, the second registered
+    0.012 mm off along the radius (as on the 3-D part's seeds 418 and 424 of the realistic
+    profile): the step, which a fit without it turns into 0.2 mm of radius, found and taken
+    out: the radius within 0.05 mm of the seamless face's, within three of its standard
+    errors of the design's."""
+    points, bend = surface
+    side = _side(points, bend, outer)
+    seamless = _read(side, bend)
+    read = _read(_seamed(side, bend, 21.0, 0.012), bend)
+    assert read is not None and seamless is not None
+    assert abs(read.radius_mm - seamless.radius_mm) < 0.05, (read, seamless)
+    expected = R_MM + (-HALF_THINNING if outer else HALF_THINNING)
+    assert abs(read.radius_mm - expected) < 3.0 * read.se_mm, (read, expected)
+
+
+def test_a_seam_that_halves_the_arc_leaves_the_radius(surface):
+    """Views that meet at the arc's middle: a step there is no sagitta, the radius stays."""
+    points, bend = surface
+    side = _side(points, bend, True)
+    read = _read(_seamed(side, bend, 15.0, 0.012), bend)
+    assert read is not None
+    assert abs(read.radius_mm - (R_MM - HALF_THINNING)) < 0.02, read
 
 
 def test_no_face_seen_reads_nothing(surface):

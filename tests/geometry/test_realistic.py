@@ -152,7 +152,7 @@ def test_a_bend_whose_fillet_nothing_pins_and_face_too_little_is_not_measured_no
     bend 4 (30 deg, R 3, across the narrow side) has no measured centerline sample on its arc,
     so its fillet fits a range of radii equally (it read 1.33 mm off with an infinite
     standard error); its inner face, 33 area samples on its narrow flat (40 needed) but 380 of
-    the mesh's vertices in its bands, reads 3.06 mm with a standard error of 0.15 mm, 0.17 with
+    the mesh's vertices in its bands, reads 3.06 mm with a standard error of 0.15 mm, 0.16 with
     what its fit does not see: above MAX_RADIUS_SE_MM. Its radius and the lengths of its two
     straights are None, named with that reason; its angle and every other figure are
     measured."""
@@ -167,7 +167,7 @@ def test_a_bend_whose_fillet_nothing_pins_and_face_too_little_is_not_measured_no
     unpinned = [i for i, e in enumerate(got) if e.get("unmeasured")]
     assert unpinned == [6, 7, 8]  # bend 4 and the straights beside it
     reason = {u["reason"] for i in unpinned for u in got[i]["unmeasured"]}
-    assert len(reason) == 1 and "bend 4: its radius' standard error is 0.17 mm" in reason.pop()
+    assert len(reason) == 1 and "bend 4: its radius' standard error is 0.16 mm" in reason.pop()
     assert got[7]["radius_mm"] is None and got[7]["radius_se_mm"] is None
     assert got[7]["inner_width_mm"] is not None  # its section is still measured
     _within_bounds_or_unmeasured(got, els)
