@@ -118,10 +118,11 @@ def slice_deck(wire: Wire, phi_rad: float, bar: Bar, element: str) -> tuple[str,
 
 def _plane_angle_rad(points: np.ndarray) -> tuple[float, float]:
     """Fit z = a x + b y + c to the end face (n, 3) -> (angle of the plane about x, rad; y where it
-    meets the plane z = 0, i.e. the curvature axis)."""
+    meets the plane z = 0, i.e. the curvature axis; inf for a face parallel to it: a bar that
+    sprang back straight)."""
     design = np.column_stack([points[:, 0], points[:, 1], np.ones(len(points))])
-    _, b, c = np.linalg.lstsq(design, points[:, 2], rcond=None)[0]
-    return math.atan(b), -c / b
+    _, b, c = (float(v) for v in np.linalg.lstsq(design, points[:, 2], rcond=None)[0])
+    return math.atan(b), -c / b if b else math.copysign(math.inf, -c)
 
 
 def _section_measures(bar: Bar, pos: np.ndarray, axis_y_mm: float) -> dict:
