@@ -33,6 +33,8 @@ INSIDE_MM = 0.3
 REACH_MM = 2.2
 #: a box turned by more than this from its neighbours' is looked at along theirs too, deg
 TURN_DEG = 4.0
+#: a side's bands peeled for all sides at once; the few sides left are peeled one by one
+PEELED = 3
 
 
 def spike_free_boxes(
@@ -63,8 +65,9 @@ def spike_points(
     where they turn from its neighbours' by more than TURN_DEG, along theirs too: a spike turns
     its cut's smallest box (by 15 deg for an L seen from above), and across a side turned so
     far from its face the face's points show no WIDE_MM. The sides that hold no spike by their
-    outermost band (most of them) are told so for all cuts at once. theta (n_sec,) rad: the
-    boxes' angles when known (:func:`geometry.section.box_poses` of these points)."""
+    outermost band (most of them), and then by their first PEELED bands, are told so for all
+    cuts at once; the rest are peeled one by one. theta (n_sec,) rad: the boxes' angles when
+    known (:func:`geometry.section.box_poses` of these points)."""
     if theta is None:
         theta = box_poses(uv, sec, n_sec)[1]
     along = _neighbours_axes(theta)
@@ -74,6 +77,7 @@ def spike_points(
     ss = sec[order]
     bounds = np.searchsorted(ss, np.arange(n_sec + 1))
     count = np.diff(bounds)
+    sides, directions = [], []  # the cuts whose side is not at rest, of each direction
     for axes, cuts in ((theta, count >= 10), (along, (count >= 10) & turned)):
         c, sn = np.cos(axes)[ss], np.sin(axes)[ss]
         a = uv[order, 0] * c + uv[order, 1] * sn
@@ -81,9 +85,15 @@ def spike_points(
         perimeter = 2.0 * (_ptp(a, bounds) + _ptp(b, bounds))
         gap = np.maximum(GAP_MM, 3.0 * perimeter / np.maximum(count, 1))
         for outward, lateral in ((a, b), (-a, b), (b, a), (-b, a)):
-            for s in np.flatnonzero(cuts & ~_resting(outward, lateral, ss, gap, bounds)):
-                lo, hi = bounds[s], bounds[s + 1]
-                out[order[lo:hi]] |= _protrusion(outward[lo:hi], lateral[lo:hi], float(gap[s]))
+            sides.append(np.flatnonzero(cuts & ~_resting(outward, lateral, ss, gap, bounds)))
+            directions.append((outward, lateral, gap))
+    which = np.repeat(np.arange(len(sides)), [len(s) for s in sides])
+    cut = np.concatenate(sides)
+    x, y, gap = (np.stack(d) for d in zip(*directions))
+    held = _peel_to_face(x, y, gap, bounds, which, cut)
+    for d, s in zip(which[held], cut[held]):
+        lo, hi = bounds[s], bounds[s + 1]
+        out[order[lo:hi]] |= _protrusion(x[d, lo:hi], y[d, lo:hi], float(gap[d, s]))
     return out
 
 
@@ -124,6 +134,67 @@ def _resting(
     out[g[first][length >= WIDE_MM]] = True
     out[g[(yb < lo[g] + INSIDE_MM) | (yb > hi[g] - INSIDE_MM)]] = True
     return out
+
+
+def _peel_to_face(
+    x: np.ndarray,
+    y: np.ndarray,
+    gap: np.ndarray,
+    bounds: np.ndarray,
+    which: np.ndarray,
+    cut: np.ndarray,
+) -> np.ndarray:
+    """(p,) bool: of the sides (cut ``cut`` (p,) along direction ``which`` (p,): points x[which]
+    outward, y[which] lateral, x and y (d, m) mm, cut s the run bounds[s]:bounds[s + 1], gap
+    (d, n_sec) mm), those whose peeling as :func:`_protrusion` peels them comes down to a face
+    past their outermost band or is not decided within PEELED bands: the only ones it can find
+    a spike on (the others end on the side's end seen edge-on, on a face at once, or past
+    REACH_MM, with none). The same bands and the same tests, all sides at once."""
+    if not len(cut):
+        return np.zeros(0, bool)
+    count = bounds[cut + 1] - bounds[cut]
+    start = np.concatenate(([0], np.cumsum(count)[:-1])).astype(int)
+    side = np.repeat(np.arange(len(cut)), count)
+    at = (which[side], bounds[cut][side] + np.arange(len(side)) - start[side])
+    xs, ys, gap = x[at], y[at], gap[which, cut]
+    top = np.maximum.reduceat(xs, start)  # count >= 10
+    lo, hi = np.minimum.reduceat(ys, start), np.maximum.reduceat(ys, start)
+    # band by band, as _protrusion peels (its points sorted by x descending): a band holds the
+    # points left from the highest one left down to BAND_MM below it
+    above, live, out = np.full(len(cut), np.inf), np.arange(len(cut)), np.zeros(len(cut), bool)
+    for step in range(PEELED):
+        left = xs < above[side]
+        highest = np.maximum.reduceat(np.where(left, xs, -np.inf), start)
+        live = live[highest[live] > -np.inf]  # a point left
+        live = live[top[live] - highest[live] <= REACH_MM]
+        if not len(live):
+            return out
+        level = np.full(len(cut), np.inf)
+        level[live] = highest[live] - BAND_MM
+        band = np.flatnonzero(left & (xs >= level[side]))
+        wide, low, high = _wide_bands(ys[band], side[band], gap[live])
+        edge = (low < lo[live] + INSIDE_MM) | (high > hi[live] - INSIDE_MM)
+        out[live] = wide & (step > 0)
+        above[live] = level[live]
+        live = live[~(wide | edge)]
+    out[live] = True  # left to _protrusion
+    return out
+
+
+def _wide_bands(
+    y: np.ndarray, band: np.ndarray, gap: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Of the bands (points y (k,) mm in bands band (k,), ascending, p of them; gap (p,) mm):
+    whether each spans WIDE_MM without a gap over its gap (as :func:`_protrusion` tells, with
+    :func:`_run_mm`) (p,) bool, and each one's least and largest y (p,) mm."""
+    first = np.flatnonzero(np.r_[True, band[1:] != band[:-1]])
+    low, high = np.minimum.reduceat(y, first), np.maximum.reduceat(y, first)
+    y = y[np.lexsort((y, band))]
+    which = np.repeat(np.arange(len(first)), np.diff(np.r_[first, len(band)]))
+    run = np.flatnonzero(np.r_[True, (band[1:] != band[:-1]) | (np.diff(y) > gap[which[1:]])])
+    length = np.maximum.reduceat(y, run) - y[run]
+    longest = np.maximum.reduceat(length, np.flatnonzero(np.r_[True, np.diff(band[run]) != 0]))
+    return (high - low >= WIDE_MM) & (longest >= WIDE_MM), low, high
 
 
 def _per_cut(ufunc: np.ufunc, x: np.ndarray, bounds: np.ndarray, empty: float) -> np.ndarray:

@@ -13,7 +13,18 @@ from geometry.centerline import BOX_SLAB_MM
 from geometry.cuts import cut
 from geometry.graph_guess import initial_guess
 from geometry.section import box_poses
-from geometry.spikes import BAND_MM, INSIDE_MM, WIDE_MM, _resting, spike_free_boxes, spike_points
+from geometry.spikes import (
+    BAND_MM,
+    GAP_MM,
+    INSIDE_MM,
+    WIDE_MM,
+    _neighbours_axes,
+    _peel_to_face,
+    _protrusion,
+    _resting,
+    spike_free_boxes,
+    spike_points,
+)
 from geometry.wire import rounded_rectangle
 
 HW, HH, R = 2.35, 1.28, 0.8  # the coated paper wire's half sizes and edge radius, mm
@@ -116,3 +127,48 @@ def test_the_batched_forms_equal_the_straightforward_ones_on_a_spiked_scan():
     gap = np.full(c.n_sec, 0.12)
     for x, y in ((c.uv[:, 0], c.uv[:, 1]), (-c.uv[:, 1], c.uv[:, 0])):
         assert np.array_equal(_resting(x, y, c.sec, gap, bounds), _resting_loop(x, y, c.sec, gap))
+
+
+def test_the_sides_peeled_at_once_keep_every_side_a_spike_holds():
+    """Nine cuts of a leg seen from above (an L), one with a 1.5 mm spike out of its flat (its
+    face reached past the bands peeled at once), one with a 0.15 mm one (reached at once), one
+    turned by 20 deg from its neighbours (looked at along their axes, its faces lie oblique to
+    the sides), one a whole section: of every side along both axes, the ones that
+    :func:`geometry.spikes._peel_to_face` passes over are ones :func:`_protrusion` finds no spike
+    on; the spiked sides are passed on and found, and most sides are passed over."""
+    rng = np.random.default_rng(21)
+    theta = 0.3
+    cuts = [_seen_from_above(rng, theta) for _ in range(9)]
+    cuts[4] = np.concatenate([cuts[4], _spike(-0.9, 1.5, theta)])
+    cuts[7] = np.concatenate([cuts[7], _spike(0.5, 0.15, theta, n=4)])
+    cuts[6] = _seen_from_above(rng, theta + math.radians(20.0))
+    poly = rounded_rectangle(
+        {"width_mm": 2 * HW, "height_mm": 2 * HH, "edge_radius_mm": R}, spacing_mm=0.1
+    )
+    cuts[1] = poly + rng.normal(0.0, 0.01, poly.shape)
+    uv = np.concatenate(cuts)
+    sec = np.repeat(np.arange(len(cuts)), [len(c) for c in cuts])
+    bounds = np.searchsorted(sec, np.arange(len(cuts) + 1))
+    box_theta = box_poses(uv, sec, len(cuts))[1]
+    x, y = [], []
+    for axes in (box_theta, _neighbours_axes(box_theta)):
+        c, sn = np.cos(axes)[sec], np.sin(axes)[sec]
+        a, b = uv[:, 0] * c + uv[:, 1] * sn, -uv[:, 0] * sn + uv[:, 1] * c
+        x += [a, -a, b, -b]
+        y += [b, b, a, a]
+    which, cut = np.divmod(np.arange(8 * len(cuts)), len(cuts))
+    gap = np.full((8, len(cuts)), GAP_MM)
+    held = _peel_to_face(np.stack(x), np.stack(y), gap, bounds, which, cut)
+    found = np.array(
+        [
+            _protrusion(
+                x[d][bounds[s] : bounds[s + 1]], y[d][bounds[s] : bounds[s + 1]], GAP_MM
+            ).any()
+            for d, s in zip(which, cut)
+        ]
+    )
+    assert not (found & ~held).any()  # no spike passed over
+    spiked = (cut == 4) | (cut == 7)
+    assert found[cut == 4].any() and found[cut == 7].any() and not found[~spiked].any()
+    assert not found[(cut == 6) & (which >= 4)].any()  # the oblique faces: no spike
+    assert held.sum() < 0.5 * len(held)
