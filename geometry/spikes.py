@@ -74,26 +74,29 @@ def spike_points(
     turned = np.abs((theta - along + np.pi / 4) % (np.pi / 2) - np.pi / 4) > np.radians(TURN_DEG)
     out = np.zeros(len(uv), bool)
     order = np.argsort(sec, kind="stable")
-    ss = sec[order]
-    bounds = np.searchsorted(ss, np.arange(n_sec + 1))
-    count = np.diff(bounds)
-    sides, directions = [], []  # the cuts whose side is not at rest, of each direction
-    for axes, cuts in ((theta, count >= 10), (along, (count >= 10) & turned)):
+    full = np.bincount(sec, minlength=n_sec) >= 10
+    for axes, cuts in ((theta, full), (along, full & turned)):
+        if not cuts.any():
+            continue
+        # these cuts' points alone, in cut order (a cut's sides are its own points')
+        mine = order[cuts[sec[order]]]
+        ss = sec[mine]
+        bounds = np.searchsorted(ss, np.arange(n_sec + 1))
         c, sn = np.cos(axes)[ss], np.sin(axes)[ss]
-        a = uv[order, 0] * c + uv[order, 1] * sn
-        b = -uv[order, 0] * sn + uv[order, 1] * c
+        a = uv[mine, 0] * c + uv[mine, 1] * sn
+        b = -uv[mine, 0] * sn + uv[mine, 1] * c
         perimeter = 2.0 * (_ptp(a, bounds) + _ptp(b, bounds))
-        gap = np.maximum(GAP_MM, 3.0 * perimeter / np.maximum(count, 1))
-        for outward, lateral in ((a, b), (-a, b), (b, a), (-b, a)):
-            sides.append(np.flatnonzero(cuts & ~_resting(outward, lateral, ss, gap, bounds)))
-            directions.append((outward, lateral, gap))
-    which = np.repeat(np.arange(len(sides)), [len(s) for s in sides])
-    cut = np.concatenate(sides)
-    x, y, gap = (np.stack(d) for d in zip(*directions))
-    held = _peel_to_face(x, y, gap, bounds, which, cut)
-    for d, s in zip(which[held], cut[held]):
-        lo, hi = bounds[s], bounds[s + 1]
-        out[order[lo:hi]] |= _protrusion(x[d, lo:hi], y[d, lo:hi], float(gap[d, s]))
+        gap = np.maximum(GAP_MM, 3.0 * perimeter / np.maximum(np.diff(bounds), 1))
+        directions = ((a, b), (-a, b), (b, a), (-b, a))
+        # the cuts whose side is not at rest, of each direction
+        sides = [np.flatnonzero(cuts & ~_resting(o, lat, ss, gap, bounds)) for o, lat in directions]
+        which = np.repeat(np.arange(len(sides)), [len(s) for s in sides])
+        cut = np.concatenate(sides)
+        x, y = np.stack([o for o, _ in directions]), np.stack([lat for _, lat in directions])
+        held = _peel_to_face(x, y, gap, bounds, which, cut)
+        for d, s in zip(which[held], cut[held]):
+            lo, hi = bounds[s], bounds[s + 1]
+            out[mine[lo:hi]] |= _protrusion(x[d, lo:hi], y[d, lo:hi], float(gap[s]))
     return out
 
 
@@ -146,7 +149,7 @@ def _peel_to_face(
 ) -> np.ndarray:
     """(p,) bool: of the sides (cut ``cut`` (p,) along direction ``which`` (p,): points x[which]
     outward, y[which] lateral, x and y (d, m) mm, cut s the run bounds[s]:bounds[s + 1], gap
-    (d, n_sec) mm), those whose peeling as :func:`_protrusion` peels them comes down to a face
+    (n_sec,) mm), those whose peeling as :func:`_protrusion` peels them comes down to a face
     past their outermost band or is not decided within PEELED bands: the only ones it can find
     a spike on (the others end on the side's end seen edge-on, on a face at once, or past
     REACH_MM, with none). The same bands and the same tests, all sides at once."""
@@ -156,7 +159,7 @@ def _peel_to_face(
     start = np.concatenate(([0], np.cumsum(count)[:-1])).astype(int)
     side = np.repeat(np.arange(len(cut)), count)
     at = (which[side], bounds[cut][side] + np.arange(len(side)) - start[side])
-    xs, ys, gap = x[at], y[at], gap[which, cut]
+    xs, ys, gap = x[at], y[at], gap[cut]
     top = np.maximum.reduceat(xs, start)  # count >= 10
     lo, hi = np.minimum.reduceat(ys, start), np.maximum.reduceat(ys, start)
     # band by band, as _protrusion peels (its points sorted by x descending): a band holds the

@@ -157,7 +157,7 @@ def test_the_sides_peeled_at_once_keep_every_side_a_spike_holds():
         x += [a, -a, b, -b]
         y += [b, b, a, a]
     which, cut = np.divmod(np.arange(8 * len(cuts)), len(cuts))
-    gap = np.full((8, len(cuts)), GAP_MM)
+    gap = np.full(len(cuts), GAP_MM)
     held = _peel_to_face(np.stack(x), np.stack(y), gap, bounds, which, cut)
     found = np.array(
         [
