@@ -33,8 +33,9 @@ INSIDE_MM = 0.3
 REACH_MM = 2.2
 #: a box turned by more than this from its neighbours' is looked at along theirs too, deg
 TURN_DEG = 4.0
-#: a side's bands peeled for all sides at once; the few sides left are peeled one by one
-PEELED = 3
+#: a side's bands (the outermost one first) peeled for all sides at once; the few sides
+#: left are peeled one by one
+PEELED = 4
 
 
 def spike_free_boxes(
@@ -147,11 +148,11 @@ def _peel_to_face(
     which: np.ndarray,
     cut: np.ndarray,
 ) -> np.ndarray:
-    """(p,) bool: of the sides (cut ``cut`` (p,) along direction ``which`` (p,): points x[which]
-    outward, y[which] lateral, x and y (d, m) mm, cut s the run bounds[s]:bounds[s + 1], gap
-    (n_sec,) mm), those whose peeling as :func:`_protrusion` peels them comes down to a face
-    past their outermost band or is not decided within PEELED bands: the only ones it can find
-    a spike on (the others end on the side's end seen edge-on, on a face at once, or past
+    """(p,) bool: of the sides not at rest (:func:`_resting`; cut ``cut`` (p,) along direction
+    ``which`` (p,): points x[which] outward, y[which] lateral, x and y (d, m) mm, cut s the run
+    bounds[s]:bounds[s + 1], gap (n_sec,) mm), those whose peeling as :func:`_protrusion` peels
+    them comes down to a face in their bands 2 to PEELED or is not decided by then: the only
+    ones it can find a spike on (the others end on the side's end seen edge-on or past
     REACH_MM, with none). The same bands and the same tests, all sides at once."""
     if not len(cut):
         return np.zeros(0, bool)
@@ -164,8 +165,9 @@ def _peel_to_face(
     lo, hi = np.minimum.reduceat(ys, start), np.maximum.reduceat(ys, start)
     # band by band, as _protrusion peels (its points sorted by x descending): a band holds the
     # points left from the highest one left down to BAND_MM below it
-    above, live, out = np.full(len(cut), np.inf), np.arange(len(cut)), np.zeros(len(cut), bool)
-    for step in range(PEELED):
+    # the outermost band decides none of them (they are not at rest: its tests are _resting's)
+    above, live, out = top - BAND_MM, np.arange(len(cut)), np.zeros(len(cut), bool)
+    for _ in range(1, PEELED):
         left = xs < above[side]
         highest = np.maximum.reduceat(np.where(left, xs, -np.inf), start)
         live = live[highest[live] > -np.inf]  # a point left
@@ -177,7 +179,7 @@ def _peel_to_face(
         band = np.flatnonzero(left & (xs >= level[side]))
         wide, low, high = _wide_bands(ys[band], side[band], gap[live])
         edge = (low < lo[live] + INSIDE_MM) | (high > hi[live] - INSIDE_MM)
-        out[live] = wide & (step > 0)
+        out[live] = wide
         above[live] = level[live]
         live = live[~(wide | edge)]
     out[live] = True  # left to _protrusion

@@ -133,9 +133,10 @@ def test_the_sides_peeled_at_once_keep_every_side_a_spike_holds():
     """Nine cuts of a leg seen from above (an L), one with a 1.5 mm spike out of its flat (its
     face reached past the bands peeled at once), one with a 0.15 mm one (reached at once), one
     turned by 20 deg from its neighbours (looked at along their axes, its faces lie oblique to
-    the sides), one a whole section: of every side along both axes, the ones that
-    :func:`geometry.spikes._peel_to_face` passes over are ones :func:`_protrusion` finds no spike
-    on; the spiked sides are passed on and found, and most sides are passed over."""
+    the sides), one a whole section: of every side along both axes, those at rest and the ones
+    not at rest that :func:`geometry.spikes._peel_to_face` passes over are ones
+    :func:`_protrusion` finds no spike on; the spiked sides are passed on and found, and most
+    sides are passed over."""
     rng = np.random.default_rng(21)
     theta = 0.3
     cuts = [_seen_from_above(rng, theta) for _ in range(9)]
@@ -156,9 +157,11 @@ def test_the_sides_peeled_at_once_keep_every_side_a_spike_holds():
         a, b = uv[:, 0] * c + uv[:, 1] * sn, -uv[:, 0] * sn + uv[:, 1] * c
         x += [a, -a, b, -b]
         y += [b, b, a, a]
-    which, cut = np.divmod(np.arange(8 * len(cuts)), len(cuts))
     gap = np.full(len(cuts), GAP_MM)
-    held = _peel_to_face(np.stack(x), np.stack(y), gap, bounds, which, cut)
+    which, cut = np.divmod(np.arange(8 * len(cuts)), len(cuts))
+    rest = np.stack([_resting(xd, yd, sec, gap, bounds) for xd, yd in zip(x, y)])[which, cut]
+    held = np.zeros(len(cut), bool)
+    held[~rest] = _peel_to_face(np.stack(x), np.stack(y), gap, bounds, which[~rest], cut[~rest])
     found = np.array(
         [
             _protrusion(
@@ -167,7 +170,7 @@ def test_the_sides_peeled_at_once_keep_every_side_a_spike_holds():
             for d, s in zip(which, cut)
         ]
     )
-    assert not (found & ~held).any()  # no spike passed over
+    assert not (found & (rest | ~held)).any()  # no spike passed over
     spiked = (cut == 4) | (cut == 7)
     assert found[cut == 4].any() and found[cut == 7].any() and not found[~spiked].any()
     assert not found[(cut == 6) & (which >= 4)].any()  # the oblique faces: no spike
