@@ -26,9 +26,10 @@ from geometry.source import ScanSource, Source, as_source
 from geometry.textrows import pick
 
 #: the most points of a cloud the face fits read (a deterministic uniform subset beyond): 4
-#: times the budget, where a 30 deg bend's one face reads with half the samples' standard error,
-#: below what the views' seams add there (FACE_SHALLOW_MM); a 1 M-point cloud read whole cost
-#: 0.2 s a scan more (its bends' shares of 100k points each), at 400k 0.1 s
+#: times the budget, where a 30 deg bend's one face reads with half the samples' standard error
+#: (set when the seams' allowance FACE_SHALLOW_MM was 0.07 mm; measured again at full density it
+#: is 0.025, so more points would still count there); a 1 M-point cloud read whole cost 0.2 s a
+#: scan more (its bends' shares of 100k points each), at 400k 0.1 s
 DENSE_MAX_POINTS = 400_000
 
 
