@@ -76,7 +76,8 @@ def end_position(
     pr, uv = proj[keep], uv[keep]
     if len(pr) < 20:
         return None
-    top = min(_dense_top(np.sort(pr)), _cells_top(uv, pr, CELLS_SHARE if cells_reach else 0.5))
+    tops = _cell_tops(uv, pr)
+    top = min(_dense_top(np.sort(pr)), _cells_top(tops, CELLS_SHARE if cells_reach else 0.5))
     # an end face (even a partial one) is a dense sheet of samples at the end: its mean is
     # unbiased, while the top quantile of noisy samples sits ~3 sigma beyond the end
     face = _end_face(pr, top)
@@ -84,7 +85,7 @@ def end_position(
         # spikes on the end face spread over enough cells put the top on a flank, above it;
         # a sheet below is the end face only if few cells (the spikes') reach past it
         band = _densest_band_top(np.sort(pr), top)
-        if np.mean(_cell_tops(uv, pr) > band + 0.1) < SPIKE_CELLS_SHARE:
+        if np.mean(tops > band + 0.1) < SPIKE_CELLS_SHARE:
             face = _end_face(pr, band)
     return top if face is None else face
 
@@ -110,14 +111,13 @@ def _densest_band_top(pr: np.ndarray, top: float) -> float:
     return float(upper[int(np.argmax(count))])
 
 
-def _cells_top(uv: np.ndarray, pr: np.ndarray, share: float, cell_mm: float = CELL_MM) -> float:
-    """The end as the section's lateral cells (uv (k, 2) mm, cell_mm square) show it: as far as
-    share of them reach (0.5: their median), by the farthest projection pr (k,) in each. A
+def _cells_top(top: np.ndarray, share: float) -> float:
+    """The end as the section's lateral cells show it (top (c,) mm: the farthest projection in
+    each, :func:`_cell_tops`): as far as share of them reach (0.5: their median). A
     spike on an end face throws its faces' samples a millimetre beyond the end, many of them,
     but over a few cells; and a leg seen from above has cells that end early, where a hole, the
     end face cut away or a face no view sees leaves them (their median read 3-D parts' legs up
     to 2.0 mm short: the end 1.9 mm inside the wire's)."""
-    top = _cell_tops(uv, pr, cell_mm)
     if share == 0.5:
         return float(np.median(top))
     return float(np.sort(top)[-max(int(round(share * len(top))), 1)])
