@@ -86,15 +86,18 @@ def end_position(
         # a sheet below is the end face only if few cells (the spikes') reach past it
         band = _densest_band_top(np.sort(pr), top)
         if np.mean(tops > band + 0.1) < SPIKE_CELLS_SHARE:
-            face = _end_face(pr, band)
+            face = _end_face(pr, band, bounded=True)
     return top if face is None else face
 
 
-def _end_face(pr: np.ndarray, top: float) -> float | None:
+def _end_face(pr: np.ndarray, top: float, bounded: bool = False) -> float | None:
     """The mean position (mm) of the end face whose sheet of projections pr (k,) mm lies in
     SHEET_MM below top: a sheet denser than the wire's sides 0.2..0.5 mm below it; None if
-    there is none (or it is two layers, e.g. an end face and a spike's base)."""
-    sheet = pr[pr > top - SHEET_MM]
+    there is none (or it is two layers, e.g. an end face and a spike's base). bounded: the
+    sheet holds nothing above top (a band below the end: the wire's sides beyond it are no
+    sheet, and counted in they made one of any band of a sparse end, reading a cloud's leg
+    0.37 mm short)."""
+    sheet = pr[(pr > top - SHEET_MM) & (pr <= top)] if bounded else pr[pr > top - SHEET_MM]
     side = pr[(pr > top - 0.5) & (pr <= top - 0.2)]
     if len(sheet) > 3.0 * (len(side) * SHEET_MM / 0.3) + 20:
         core = sheet[np.abs(sheet - np.median(sheet)) < 0.04]

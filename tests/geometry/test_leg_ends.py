@@ -117,3 +117,30 @@ def test_micrometre_noise_on_a_straight_turns_no_bend():
         segment._net_turn_deg(line, i, i + 5, 0, hi) for i in range(10, len(line.arc_mm) - 20, 5)
     ]
     assert max(chord_turns) < 0.5 * segment.MIN_BEND_DEG
+
+
+def test_a_sparse_leg_whose_cells_end_early_is_not_read_short():
+    """A cloud's leg seen from above, no end face, its surface sparse (a few hundred samples a
+    side) and 60 % of its lateral cells ending 0.5 to 8 mm early (holes, faces no view sees):
+    under 40 % of the cells reach past any band below the end, but no band is a sheet; the end
+    is where the surface ends (within 0.05 mm; counting the sides above a band into its sheet
+    read it 0.5 mm short here, and the realistic profile's 4.50 x 2.36 3-D part's last leg 0.37
+    mm short, cloud, seed 413)."""
+    rng = np.random.default_rng(5)
+    sides = []
+    for _ in range(2):
+        x = rng.uniform(-10.0, 0.0, 900)
+        sides.append(np.c_[x, rng.uniform(-HW, HW, 900), np.full(900, HH)])
+        sides.append(np.c_[x, np.full(900, HW), rng.uniform(-HH, HH, 900)])
+    pts = np.concatenate(sides)
+    pts += rng.normal(0.0, 0.01, pts.shape)
+    cell = np.floor(pts[:, 1:] / 0.4).astype(int)
+    keys, inv = np.unique(cell[:, 0] * 1000 + cell[:, 1], return_inverse=True)
+    early = rng.permutation(len(keys)) < round(0.6 * len(keys))
+    stop = np.where(early, -rng.uniform(0.5, 8.0, len(keys)), 0.0)
+    pts = pts[pts[:, 0] < stop[inv.ravel()]]
+    d, anchor = np.array([1.0, 0.0, 0.0]), np.array([-5.0, 0.0, 0.0])
+    aw = np.array([0.0, 1.0, 0.0])
+    end = end_position(pts, anchor, d, 4.0, aw, (HW, HH, R), cells_reach=True)
+    assert end is not None
+    assert abs(end - 5.0) < 0.05, end
