@@ -270,12 +270,12 @@ def _finish(p: SectionPass, box_ext: np.ndarray, off_fraction: float, name: str)
     out_pts, arc_f, arc_u = _spline(full, p.spacing_mm)
     t, k = derivatives(out_pts, arc_u[1] - arc_u[0])
     e1, e2 = transport_frame(t)
-    # measured = within half a spacing of a kept section; orientation from the nearest one
+    # measured = within half a spacing of a kept section; the width axis between its stations
     dist, j = cKDTree(p.centers[keep]).query(out_pts, k=1)
     arc_m = arc_f[measured]
     inside = (arc_u >= arc_m[0] - 1e-9) & (arc_u <= arc_m[-1] + 1e-9)
     out_valid = (dist < 0.6 * p.spacing_mm) & inside
-    aw = p.a_w[keep][j]
+    aw = _axes_along(p.a_w[keep], arc_f[measured], arc_u, j, p.spacing_mm)
     aw = aw - np.sum(aw * t, 1, keepdims=True) * t
     aw /= np.linalg.norm(aw, axis=1, keepdims=True)
     th = np.arctan2(np.sum(aw * e2, 1), np.sum(aw * e1, 1))
@@ -301,6 +301,39 @@ def _finish(p: SectionPass, box_ext: np.ndarray, off_fraction: float, name: str)
         from_nominal=p.from_nominal,
         stations=_stations(p, out_pts, arc_u),
     )
+
+
+#: two consecutive stations at most this many spacings apart, their width axes within
+#: AXES_AGREE_DEG of each other (mod 180 deg), give the samples between them their axis
+#: interpolated (else the nearest station's: across a gap, or a quarter ambiguity)
+AXES_STEP, AXES_AGREE_DEG = 1.5, 20.0
+
+
+def _axes_along(
+    a_w: np.ndarray, arc_st: np.ndarray, arc_u: np.ndarray, nearest: np.ndarray, spacing_mm: float
+) -> np.ndarray:
+    """The width axes (n, 3) at the centerline's samples (arc arc_u (n,) mm) from the kept
+    stations' axes a_w (k, 3) at arc arc_st (k,) mm (increasing): linear in arc between two
+    consecutive stations (see AXES_STEP), else the nearest station's (nearest (n,) int). The
+    nearest station's axis alone puts a torsion's angle up to half a spacing's twist off (0.94
+    deg at 7.5 deg/mm and 0.25 mm), its sign flipping where the samples' phase against the
+    stations slips: the 3.00 x 2.80 torsion part (independent scan generators, seeds 3, 6, 9,
+    11) read its angle 0.9 deg ahead over the ramp's first half and behind over its second,
+    its T 0.31 to 0.45 mm long."""
+    out = a_w[nearest]
+    k = np.searchsorted(arc_st, arc_u)
+    inner = (k > 0) & (k < len(arc_st))
+    k0, k1 = np.clip(k - 1, 0, len(arc_st) - 1), np.clip(k, 0, len(arc_st) - 1)
+    span = arc_st[k1] - arc_st[k0]
+    dot = np.sum(a_w[k0] * a_w[k1], 1)
+    ok = (
+        inner
+        & (span <= AXES_STEP * spacing_mm)
+        & (np.abs(dot) >= np.cos(np.radians(AXES_AGREE_DEG)))
+    )
+    w = ((arc_u - arc_st[k0]) / np.maximum(span, 1e-12))[:, None]
+    mixed = (1.0 - w) * a_w[k0] + w * np.sign(dot + 1e-12)[:, None] * a_w[k1]
+    return np.where(ok[:, None], mixed, out)
 
 
 def _stations(p: SectionPass, out_pts: np.ndarray, arc_u: np.ndarray) -> Stations:

@@ -409,6 +409,21 @@ def test_a_torsion_unseen_in_part_reads_its_length_and_both_its_straights(
             assert abs(m["length_mm"] - d["length_mm"]) < 0.15, (m, d)
 
 
+@pytest.mark.parametrize("seed", [6, 9])
+def test_a_near_square_torsion_reads_its_length_and_its_straights(tmp_path, seed):
+    """The torsion part on the 3.00 x 2.80 wire, realistic scans seeds 6 and 9 (seed 9: no view
+    sees the section over the 2.5 mm before the ramp). The centerline's samples once took the
+    width axis of their nearest station, half a spacing's twist (0.9 deg) ahead over one half
+    of the ramp and behind over the other, and read the torsion 0.45 and 0.31 mm long, its
+    straights up to 0.23 and 0.16 mm short: the axes interpolated between the stations, the
+    torsion's length and its straights within issue 9's 0.15 mm, its twist within 1 deg."""
+    measured, truth = _torsion_part(tmp_path, "3.00x2.80", seed)
+    k = next(i for i, d in enumerate(truth) if d["kind"] == "T")
+    assert abs(measured[k]["twist_deg"] - truth[k]["twist_deg"]) < 1.0, measured[k]
+    for m, d in zip(measured[k - 1 : k + 2], truth[k - 1 : k + 2]):
+        assert abs(m["length_mm"] - d["length_mm"]) < 0.15, (m, d)
+
+
 @pytest.mark.parametrize(
     "wire_name, seed", [("4.50x2.36", 0), ("5.00x2.00", 15), ("5.00x2.00", 16)]
 )
