@@ -44,22 +44,26 @@ DEFAULT_CASES = ",".join(f"{p}:{w}" for p in ("paper", "spatial") for w in list(
 
 def per_element_errors(measured: list[dict], truth: list[dict]) -> list[dict[str, float]]:
     """|measured - true| per element in the same order (kinds equal): bends' angle_deg and
-    radius_mm (and the measured radius_se_mm), straights' length_mm; nan for a quantity the
-    scan did not measure (None: the coverage contract)."""
+    radius_mm (and the measured angle_se_deg and radius_se_mm), straights' length_mm; nan for
+    a quantity the scan did not measure (None: the coverage contract)."""
 
     def err(m: dict, t: dict, key: str) -> float:
         return float("nan") if m.get(key) is None else abs(m[key] - t[key])
 
+    def se(m: dict, key: str) -> float:
+        return float("nan") if m.get(key) is None else float(m[key])
+
     out = []
     for m, t in zip(measured, truth):
         if t["kind"] == "B":
-            se = m.get("radius_se_mm")
             out.append(
                 {
                     "angle_deg": err(m, t, "angle_deg"),
+                    # the lines' own standard error of the angle: what the scan pins
+                    "angle_se_deg": se(m, "angle_se_deg"),
                     "radius_mm": err(m, t, "radius_mm"),
                     # the fillet fit's own standard error: what the scan pins
-                    "radius_se_mm": float("nan") if se is None else float(se),
+                    "radius_se_mm": se(m, "radius_se_mm"),
                 }
             )
         else:
@@ -218,6 +222,18 @@ def summarize(rows: list[dict[str, Any]]) -> None:
             print(f"    element {k + 1}: {text}")
         rms = [r["rms"] for r in read]
         print(f"    centerline rms: max {max(rms):.4f}, median {np.median(rms):.4f} mm")
+        # the angles' errors in their own standard errors: is the reported se honest?
+        bends_read = [e for r in read for e in r["per_element"] if "angle_se_deg" in e]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z = np.array([e["angle_deg"] for e in bends_read]) / np.array(
+                [e["angle_se_deg"] for e in bends_read]
+            )
+        z = z[np.isfinite(z)]
+        if len(z):
+            print(
+                f"    angle error / angle_se_deg: rms {np.sqrt(np.mean(z * z)):.2f}, beyond 2 se "
+                f"{np.mean(z > 2):.0%}, beyond 3 se {np.mean(z > 3):.0%} of {len(z)} bends"
+            )
 
 
 def main() -> None:

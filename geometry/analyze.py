@@ -6,7 +6,8 @@
 ``curvature_per_mm`` (one per centerline point, and its signed components along the section's
 height and width axes ``curvature_h_per_mm``, ``curvature_w_per_mm``), ``stage_seconds``,
 ``n_points``, ``section_rms_mm`` and, per bend, ``bend_angle_integral_deg`` (the curvature
-integral, a consistency check), ``arc_length_mm`` and ``radius_se_mm`` (standard error of the
+integral, a consistency check), ``angle_se_deg`` (the angle's standard error from its two
+straights' lines), ``arc_length_mm`` and ``radius_se_mm`` (standard error of the
 fillet fit: a shallow bend's radius is poorly determined by any scan) and the section as bent
 (:mod:`geometry.bent_section`: ``inner_width_mm``, ``outer_width_mm``, ``section_height_mm``,
 ``keystone_ratio``, ``inner_width_ratio``, ``outer_width_ratio``, ``section_height_ratio``,

@@ -66,6 +66,7 @@ class Bend(TypedDict):
     axis: Axis
     rotation_deg: float
     # measured extras (the geometry model); absent in a design file
+    angle_se_deg: NotRequired[float | None]  # None: its straights too short to say
     centerline_radius_mm: NotRequired[float | None]
     arc_length_mm: NotRequired[float | None]
     radius_se_mm: NotRequired[float | None]

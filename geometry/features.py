@@ -8,7 +8,8 @@ between the tangent points (less TANGENT_MARGIN_MM) and the fillets once more.
 - Bend angle: the spatial angle between the regression lines of its two bounding straights
   (in the bend plane, so a U reads 180 deg; each line through its registration seams' steps:
   :mod:`geometry.seams`); the curvature integral (the turning of the smoothed tangent across
-  the bend) is kept as a consistency check.
+  the bend) is kept as a consistency check. angle_se_deg: its standard error, the two lines'
+  direction errors in the bend plane (:func:`geometry.seams.direction_cov`).
 - Bend radius: the bend's samples projected to the plane of the two lines (for parallel legs:
   the arc's regression plane); a fillet (line - circular arc - line, tangent to both lines) is
   fitted for its one free parameter, parameterized by its tangent point on the first line.
@@ -40,7 +41,7 @@ from geometry.centerline import WireCenterline
 from geometry.elements import Bend, Element, Straight, Torsion
 from geometry.errors import ScanError
 from geometry.face_radius import radius_keys, tangent_points
-from geometry.seams import fit_straight
+from geometry.seams import angle_se_rad, straight_line
 from geometry.segment import Region
 from geometry.torsion_ramp import torsion_ramp
 
@@ -59,6 +60,7 @@ class Line:
     direction: np.ndarray  # (3,) unit, along the traversal
     i0: int  # fitted sample range (inclusive)
     i1: int
+    direction_cov: np.ndarray  # (3, 3) rad^2 (geometry.seams.direction_cov)
 
 
 def straight_lines(cl: WireCenterline, regs: list[Region]) -> list[Line]:
@@ -79,8 +81,8 @@ def straight_lines(cl: WireCenterline, regs: list[Region]) -> list[Line]:
             sel = sel[cl.valid[sel]] if cl.valid[sel].sum() >= 3 else sel
             if len(sel) < 2:
                 raise ScanError("a straight between two bends is too short to measure")
-        c, d = fit_straight(cl.points_mm[sel])
-        lines.append(Line(c, d, int(sel[0]), int(sel[-1])))
+        fit = straight_line(cl.points_mm[sel])
+        lines.append(Line(fit.center, fit.direction, int(sel[0]), int(sel[-1]), fit.direction_cov))
     return lines
 
 
@@ -301,6 +303,7 @@ def _bend(
     integral = float(np.degrees(phi[-1] - phi[0]))
     return dict(
         theta=theta,
+        theta_se=angle_se_rad(l1.direction_cov, l2.direction_cov, d1, d2, b),
         rho=rho,
         rho_se=rho_se,
         d1=d1,
@@ -339,8 +342,8 @@ def _refit_lines(
         if len(sel) < 5 or s[sel[-1]] - s[sel[0]] < MIN_LINE_MM:
             out.append(line)
             continue
-        c, d = fit_straight(cl.points_mm[sel])
-        out.append(Line(c, d, int(sel[0]), int(sel[-1])))
+        fit = straight_line(cl.points_mm[sel])
+        out.append(Line(fit.center, fit.direction, int(sel[0]), int(sel[-1]), fit.direction_cov))
     return out
 
 
@@ -433,6 +436,7 @@ def elements(
             bend: Bend = {
                 "kind": "B",
                 "angle_deg": math.degrees(bi["theta"]),
+                "angle_se_deg": None if bi["theta_se"] is None else math.degrees(bi["theta_se"]),
                 "axis": bi["axis"],
                 "rotation_deg": float(bi["rotation"]),
                 "bend_angle_integral_deg": bi["integral"],

@@ -11,11 +11,15 @@ steps: the perpendicular offsets of its points from the line get up to MAX_STEPS
 kept only where it lowers their sum of squares by STEP_GAIN noise variances and is at least
 MIN_STEP_MM; the points less the steps give the line.
 
-:func:`step_offsets` finds the steps, :func:`unstepped` takes them out, :func:`fit_straight` is
-the line.
+:func:`step_offsets` finds the steps, :func:`unstepped` takes them out, :func:`straight_line` is
+the line and :func:`direction_cov` its direction's covariance, the steps found counted as free
+parameters (a step not found, or a view's small turn, is in the line and not in it).
 """
 
 from __future__ import annotations
+
+import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -41,18 +45,31 @@ def step_offsets(s_mm: np.ndarray, offsets_mm: np.ndarray, weights: np.ndarray) 
     weights (m,) in [0, 1] (0: an outlier) -> (m, 2) mm, each point's share of the steps (zero
     before the first step; a mean of zero over the weighted points, so the line's centroid does
     not move)."""
+    out = np.zeros((len(s_mm), 2))
+    basis = _step_basis(s_mm, offsets_mm, weights)
+    if basis.shape[1] == 2:
+        return out
+    w = np.sqrt(np.clip(weights, 0.0, 1.0))
+    coef = np.linalg.lstsq(w[:, None] * basis, w[:, None] * offsets_mm, rcond=None)[0]
+    out = basis[:, 2:] @ coef[2:]
+    wsum = max(float(np.sum(weights)), 1e-12)
+    return out - (weights @ out) / wsum
+
+
+def _step_basis(s_mm: np.ndarray, offsets_mm: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """The regressors of :func:`step_offsets`' line with steps, (m, 2 + steps): ones, s_mm less
+    its mean, and per step found the indicator of the points past it."""
     m = len(s_mm)
-    out = np.zeros((m, 2))
     w = np.sqrt(np.clip(weights, 0.0, 1.0))
     cand = np.flatnonzero(
         (s_mm[1:] - s_mm[0] >= MIN_SIDE_MM) & (s_mm[-1] - s_mm[1:] >= MIN_SIDE_MM)
     )
+    basis = np.stack([np.ones(m), s_mm - s_mm.mean()], 1)
     if m < 12 or len(cand) == 0:
-        return out
+        return basis
     var = _noise_variance(offsets_mm, weights)
     if var is None:
-        return out
-    basis = np.stack([np.ones(m), s_mm - s_mm.mean()], 1)
+        return basis
     for _ in range(MAX_STEPS):
         q, _ = np.linalg.qr(w[:, None] * basis)
         r = w[:, None] * offsets_mm
@@ -69,12 +86,7 @@ def step_offsets(s_mm: np.ndarray, offsets_mm: np.ndarray, weights: np.ndarray) 
             break
         basis = np.column_stack([basis, (np.arange(m) > cand[k]).astype(float)])
         cand = np.delete(cand, k)
-    if basis.shape[1] == 2:
-        return out
-    coef = np.linalg.lstsq(w[:, None] * basis, w[:, None] * offsets_mm, rcond=None)[0]
-    out = basis[:, 2:] @ coef[2:]
-    wsum = max(float(np.sum(weights)), 1e-12)
-    return out - (weights @ out) / wsum
+    return basis
 
 
 def _noise_variance(offsets_mm: np.ndarray, weights: np.ndarray) -> float | None:
@@ -90,10 +102,11 @@ def _noise_variance(offsets_mm: np.ndarray, weights: np.ndarray) -> float | None
 
 def unstepped(
     points_mm: np.ndarray, center: np.ndarray, direction: np.ndarray, weights: np.ndarray
-) -> np.ndarray:
+) -> tuple[np.ndarray, np.ndarray]:
     """A straight's points (m, 3) mm, in order along it, with the seams' steps taken out
     (:func:`step_offsets`) relative to its line (center (3,) mm, unit direction (3,)); weights
-    (m,) the line fit's (0: an outlier). The points themselves when there is no step."""
+    (m,) the line fit's (0: an outlier). The points themselves when there is no step; and the
+    steps' places along the line (k,) mm (from center)."""
     rel = points_mm - center
     s = rel @ direction
     e1 = np.cross(direction, [1.0, 0.0, 0.0] if abs(direction[0]) < 0.9 else [0.0, 1.0, 0.0])
@@ -104,21 +117,83 @@ def unstepped(
     steps = np.zeros((len(s), 2))
     steps[order] = step_offsets(s[order], off[order], weights[order])
     if not steps.any():
-        return points_mm
-    return points_mm - steps[:, :1] * e1 - steps[:, 1:] * e2
+        return points_mm, np.zeros(0)
+    jumps = np.flatnonzero(np.any(np.diff(steps[order], axis=0) != 0.0, axis=1))
+    places = 0.5 * (s[order][jumps] + s[order][jumps + 1])
+    return points_mm - steps[:, :1] * e1 - steps[:, 1:] * e2, places
+
+
+@dataclass(frozen=True)
+class StraightLine:
+    """A straight's line: center (3,) mm, unit direction (3,) from its first point toward the
+    last, direction_cov (3, 3) rad^2, the covariance of the direction (across it) that the
+    points' scatter about the line leaves (:func:`direction_cov`; a step not found is not in
+    it), and the steps taken out."""
+
+    center: np.ndarray
+    direction: np.ndarray
+    direction_cov: np.ndarray
+    steps_mm: np.ndarray  # (k,) where along the line (from center) a seam's step was taken out
+
+
+def straight_line(points_mm: np.ndarray) -> StraightLine:
+    """A straight's line through its centerline points (m, 3) mm, in order, seams' steps taken
+    out, as :func:`geometry.elements.fit_line_robust`. Twice: the robust fit's weights on the
+    line through the steps fall with the distance the steps put the points at, and steps found
+    with them came out 0.014 mm for 0.02."""
+    c, d = fit_line_robust(points_mm)
+    flat, places = points_mm, np.zeros(0)
+    weighed = points_mm
+    for _ in range(STEP_ROUNDS):
+        new, new_places = unstepped(points_mm, c, d, line_weights(weighed, c, d))
+        weighed = new
+        if new is points_mm:
+            break
+        flat, places = new, new_places
+        c, d = fit_line_robust(flat)
+    return StraightLine(c, d, direction_cov(flat, c, d, places), places)
 
 
 def fit_straight(points_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """A straight's line through its centerline points (m, 3) mm, in order, seams' steps taken
-    out: (centroid (3,) mm, unit direction (3,) from the first point toward the last), as
-    :func:`geometry.elements.fit_line_robust`. Twice: the robust fit's weights on the line
-    through the steps fall with the distance the steps put the points at, and steps found with
-    them came out 0.014 mm for 0.02."""
-    c, d = fit_line_robust(points_mm)
-    flat = points_mm
-    for _ in range(STEP_ROUNDS):
-        flat = unstepped(points_mm, c, d, line_weights(flat, c, d))
-        if flat is points_mm:
-            break
-        c, d = fit_line_robust(flat)
-    return c, d
+    """:func:`straight_line`'s (center (3,) mm, unit direction (3,))."""
+    line = straight_line(points_mm)
+    return line.center, line.direction
+
+
+def direction_cov(
+    points_mm: np.ndarray, center: np.ndarray, direction: np.ndarray, places_mm: np.ndarray
+) -> np.ndarray:
+    """The covariance (3, 3) rad^2 of a fitted line's direction (center (3,) mm, unit direction
+    (3,)) from its points (m, 3) mm, in order along it, steps taken out at places_mm (k,) (mm
+    along the line from center; each a free parameter of the fit, so the slope is pinned by
+    the points' spread within the runs between them): the weighted regression's slope variance
+    times the scatter's covariance across the line, the scatter's lag-1 correlation counted
+    (neighbouring section centers share surface points: 1 + 2 rho1 more variance)."""
+    rel = points_mm - center
+    s = rel @ direction
+    across = rel - np.outer(s, direction)
+    w = line_weights(points_mm, center, direction)
+    x = np.column_stack([np.ones(len(s)), s, *(s[:, None] > places_mm[None, :]).T])
+    inliers = w > 0.0
+    dof = int(np.sum(inliers)) - x.shape[1]
+    if dof < 2:
+        return np.full((3, 3), np.inf)
+    xtw = x.T * w
+    slope = np.linalg.lstsq(xtw @ x, xtw, rcond=None)[0][1]  # (m,): the slope's weights
+    # the scatter of the points the line keeps, unweighted (the weights shrink its tails)
+    scatter = across[inliers].T @ across[inliers] / dof
+    lagged = float(np.sum(w[1:] * w[:-1] * np.sum(across[1:] * across[:-1], 1)))
+    rho1 = lagged / max(float(np.sum(w * np.sum(across * across, 1))), 1e-300)
+    return (1.0 + 2.0 * max(rho1, 0.0)) * float(slope @ slope) * scatter
+
+
+def angle_se_rad(
+    cov1: np.ndarray, cov2: np.ndarray, d1: np.ndarray, d2: np.ndarray, normal: np.ndarray
+) -> float | None:
+    """The standard error (rad) of the angle between two lines' unit directions d1, d2 (3,) in
+    their plane (unit normal (3,)) from their direction covariances cov1, cov2 (3, 3) rad^2:
+    only each line's error across it in that plane turns the angle. None when a covariance is
+    not finite (a line of too few points)."""
+    across1, across2 = np.cross(normal, d1), np.cross(normal, d2)
+    var = float(across1 @ cov1 @ across1 + across2 @ cov2 @ across2)
+    return math.sqrt(var) if math.isfinite(var) else None

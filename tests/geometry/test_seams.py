@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from geometry.elements import fit_line_robust
-from geometry.seams import fit_straight
+from geometry.seams import fit_straight, straight_line
 
 DIRECTION = np.array([0.6, 0.64, 0.48])  # unit
 
@@ -45,3 +45,46 @@ def test_a_straight_without_a_seam_keeps_its_line():
         c0, d0 = fit_line_robust(pts)
         c1, d1 = fit_straight(pts)
         assert np.allclose(c0, c1) and np.allclose(d0, d1)
+
+
+def _z_scores(noise: np.ndarray, step_mm: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per noise draw (k, 80, 3) mm on the 20 mm straight (a step of step_mm across it at 5 mm):
+    the line's direction error along one axis across it in its reported standard error, and
+    that standard error (rad), of the draws whose step (if any) the line found."""
+    across = np.cross(DIRECTION, [0.0, 0.0, 1.0])
+    across /= np.linalg.norm(across)
+    s = np.linspace(0.0, 20.0, 80)
+    z, se = [], []
+    for e in noise:
+        pts = 10.0 + s[:, None] * DIRECTION + e + (s > 5.0)[:, None] * step_mm * across
+        line = straight_line(pts)
+        if len(line.steps_mm) != (step_mm > 0.0):
+            continue
+        se.append(float(np.sqrt(across @ line.direction_cov @ across)))
+        z.append(float(line.direction @ across) / se[-1])
+    return np.array(z), np.array(se)
+
+
+def test_a_lines_direction_se_is_what_its_noise_leaves():
+    """Over 300 noise draws the direction's error across the line is its reported standard
+    error's size (rms of their ratio within 0.85 to 1.25), for white noise and for noise whose
+    neighbours share half their draw (lag-1 correlation 0.5, as neighbouring section centers
+    share surface points: twice the white noise's slope variance)."""
+    rng = np.random.default_rng(7)
+    white = rng.normal(0.0, 0.004, (300, 81, 3))
+    shared = (white[:, 1:] + white[:, :-1]) / np.sqrt(2.0)
+    for noise in (white[:, :80], shared):
+        z, _ = _z_scores(noise, 0.0)
+        assert 0.85 < np.sqrt(np.mean(z * z)) < 1.25
+
+
+def test_a_seams_step_widens_the_lines_se_and_it_still_covers_the_error():
+    """A step of 0.02 mm at 5 mm, once found, is a free parameter of the line: the direction's
+    standard error grows (by more than a tenth) and still is the error's size. (A step not
+    found, 7 of these 300 draws, tilts the line by 0.07 deg, which no standard error says.)"""
+    rng = np.random.default_rng(8)
+    noise = rng.normal(0.0, 0.004, (300, 80, 3))
+    z_plain, se_plain = _z_scores(noise, 0.0)
+    z_step, se_step = _z_scores(noise, 0.02)
+    assert np.median(se_step) > 1.1 * np.median(se_plain)
+    assert 0.85 < np.sqrt(np.mean(z_step * z_step)) < 1.25
