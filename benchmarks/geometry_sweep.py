@@ -119,7 +119,8 @@ def analyze_scan(path: Path, elements: list[dict], wire: dict, pose: np.ndarray 
     # along the design either way: the reversed truth's errors read back to front
     errs = min(
         (per_element_errors(a.elements, t)[:: 1 if t is fwd else -1] for t in candidates),
-        key=lambda es: sum(v for e in es for v in e.values()),
+        # (the angles' standard errors left out: the same either way, they only move a tie)
+        key=lambda es: sum(v for e in es for q, v in e.items() if q != "angle_se_deg"),
     )
     rms = (
         float("nan")
