@@ -133,19 +133,22 @@ def _clean(e: Element) -> dict[str, Any]:
     return out
 
 
-def _elements_of(cl: WireCenterline, points: np.ndarray) -> tuple[list[Element], list[int]]:
+def _elements_of(
+    cl: WireCenterline, points: np.ndarray, seams: bool
+) -> tuple[list[Element], list[int]]:
     """The design elements along the centerline's direction, the curvature's segmentation
     corrected by what the elements show (:func:`_merged`, up to MERGE_ROUNDS times), and per
     straight (its line, in order) the measured sections its line was fitted on; points (n, 3)
-    mm: the surface samples, for the bends' radii off their faces."""
+    mm: the surface samples, for the bends' radii off their faces (seams: a mesh's, where views
+    meet at boundaries, :mod:`geometry.face_seams`)."""
     regs = regions(cl)
-    elems, extras = extract_elements(cl, regs, points)
+    elems, extras = extract_elements(cl, regs, points, seams)
     for _ in range(MERGE_ROUNDS):
         merged = _merged(regs, elems)
         if merged is None:
             break
         regs = merged
-        elems, extras = extract_elements(cl, regs, points)
+        elems, extras = extract_elements(cl, regs, points, seams)
     return elems, [int(np.sum(cl.valid[ln.i0 : ln.i1 + 1])) for ln in extras["lines"]]
 
 
@@ -204,6 +207,7 @@ def analyze_points(
     wire: Mapping[str, Any] | None = None,
     contract: bool = True,
     dense: np.ndarray | None = None,
+    cloud: bool = False,
 ) -> Analysis:
     """Analyze surface samples (m, 3) mm of one hairpin (a mesh's samples or a point cloud).
 
@@ -214,7 +218,8 @@ def analyze_points(
     check that finds it. Any other exception is a defect of the analysis and propagates.
     contract: False reads every bend's figures whatever its coverage (:func:`_covered` skipped:
     for the benchmark that measures the contract). dense: the scan at its full density (n, 3)
-    mm for the bends' face fits (:mod:`geometry.dense`; default: the samples).
+    mm for the bends' face fits (:mod:`geometry.dense`; default: the samples). cloud: the samples
+    are a point cloud's, whose views interleave (no seam step in the face fits, :mod:`geometry.face_seams`).
     """
     t0 = time.perf_counter()
     stages: dict[str, float] = {}
@@ -231,7 +236,9 @@ def analyze_points(
         _plausible(cl, name, pts)
     with timed(stages, "elements"):
         faces = pts if dense is None else dense
-        cl, elems, line_sections = oriented_elements(cl, lambda c: _elements_of(c, faces), reverse)
+        cl, elems, line_sections = oriented_elements(
+            cl, lambda c: _elements_of(c, faces, not cloud), reverse
+        )
         _mirror_free(cl, elems)
         if contract:
             _lines_measured(line_sections, name)
@@ -460,7 +467,12 @@ def analyze_file(
     with timed(stages, "load"):
         scan = io.load_scan(src)
     out = analyze_points(
-        scan.points_mm, name=src.name, reverse=reverse, wire=wire, dense=scan.dense_mm
+        scan.points_mm,
+        name=src.name,
+        reverse=reverse,
+        wire=wire,
+        dense=scan.dense_mm,
+        cloud=scan.kind == "points",
     )
     out.file = scan.source
     out.seconds = time.perf_counter() - t0

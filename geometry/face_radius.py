@@ -47,7 +47,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from geometry.face_seams import arc_step
+from geometry.face_seams import SEAM_MAX_DEG, boundary_step
 
 if TYPE_CHECKING:
     from geometry.centerline import WireCenterline
@@ -121,6 +121,7 @@ def face_radius(
     extent_mm: float,
     across_half_mm: float,
     edge_radius_mm: float,
+    seams: bool = True,
 ) -> FaceRadius | None:
     """The inner radius of the bend (centerline radius minus extent_mm / 2, mm) from the
     surface points (n, 3) mm of its inner and outer faces inside its arc (points: the scan's,
@@ -129,8 +130,9 @@ def face_radius(
     center (3,) mm: the centerline fillet's center; frame: :func:`bend_frame`; theta_rad: the
     bend's angle; rho_mm: the fillet's radius (to find the faces, within BAND_MM);
     extent_mm: the straights' extent in the bending plane; across_half_mm, edge_radius_mm: the
-    straights' half size across it and edge radius. None where neither face shows
-    MIN_FLAT_POINTS on its flat.
+    straights' half size across it and edge radius; seams: look for a registration seam's step
+    (a mesh's points; a cloud's views interleave, :mod:`geometry.face_seams`). None where
+    neither face shows MIN_FLAT_POINTS on its flat.
     """
     x_ax, y_ax, b_ax = frame
     # no face point lies farther from the center (its flat's band twice: about the median)
@@ -148,7 +150,9 @@ def face_radius(
         _face_bins(
             r, z, rho_mm + sign * 0.5 * extent_mm, sign, flat_half, edge_radius_mm, col, normal, k
         )
-    fits = _revolution_fit(q[col >= 0], normal[col >= 0], z[col >= 0], col[col >= 0])
+    s = col >= 0
+    seams = seams and math.degrees(theta_rad) <= SEAM_MAX_DEG
+    fits = _revolution_fit(q[s], normal[s], z[s], col[s], seams)
     reads = [
         FaceRadius(radius - (0.0 if k == 0 else extent_mm), se, face, n)
         for k, face in enumerate(("inner", "outer"))
@@ -239,7 +243,7 @@ def _face_bins(
 
 
 def _revolution_fit(
-    q: np.ndarray, normal: np.ndarray, z: np.ndarray, col: np.ndarray
+    q: np.ndarray, normal: np.ndarray, z: np.ndarray, col: np.ndarray, seams: bool = True
 ) -> dict[int, tuple[float, float, int]]:
     """The radii (mm) of the faces' flats about an axis fitted with them, their standard errors
     and the points used, per face (0 inner, 1 outer) whose flat shows MIN_FLAT_POINTS: q (m, 2)
@@ -247,8 +251,9 @@ def _revolution_fit(
     normal in (r, z), z (m,) mm across the plane, col (m,) their bins (:func:`_face_bins`).
     Every bin lies at one distance along its normal (eliminated); Gauss-Newton moves the axis
     (its steps bounded), residuals beyond CLIP_SD robust standard deviations left out; then,
-    with one face's flat read, a registration seam's step along the arc where the residuals
-    show one (:func:`geometry.face_seams.arc_step`), fitted with the axis. {} where the axis runs off."""
+    with one face's flat read and seams, a registration seam's step at a view boundary where the
+    residuals show one (:func:`geometry.face_seams.boundary_step`), fitted with the axis. {} where
+    the axis runs off."""
     flats = {k: col == _flat_bin(k) for k in (0, 1)}
     flats = {k: f for k, f in flats.items() if f.sum() >= MIN_FLAT_POINTS}
     if not flats:
@@ -259,7 +264,7 @@ def _revolution_fit(
         return {}
     # a seam's step where one face's flat is read (both: each face has views of its own, and
     # their mean halves what a step on one does)
-    step = arc_step(q, normal, col, fit) if len(flats) == 1 else None
+    step = boundary_step(q, normal, col, fit) if seams and len(flats) == 1 else None
     if step is not None:
         try:
             fit = _axis_fit(q, normal, z, col, step) or fit
@@ -405,9 +410,11 @@ def tangent_points(bi: dict[str, Any], rho_mm: float) -> tuple[np.ndarray, np.nd
     return bi["t_in"] - shift * bi["d1"], bi["t_out"] + shift * bi["d2"]
 
 
-def _face_reading(cl: WireCenterline, bi: dict[str, Any], points: np.ndarray) -> FaceRadius | None:
+def _face_reading(
+    cl: WireCenterline, bi: dict[str, Any], points: np.ndarray, seams: bool
+) -> FaceRadius | None:
     """The inner radius of the bend bi (its record in :func:`geometry.features.elements`) from
-    its seen faces in points (n, 3) mm (:func:`face_radius`)."""
+    its seen faces in points (n, 3) mm (:func:`face_radius`, seams as there)."""
     across = cl.height_mm if bi["axis"] == "w" else cl.width_mm
     frame = bend_frame(bi["center"], bi["d1"], bi["t_in"])
     return face_radius(
@@ -419,18 +426,19 @@ def _face_reading(cl: WireCenterline, bi: dict[str, Any], points: np.ndarray) ->
         bi["extent"],
         0.5 * across,
         cl.edge_radius_mm,
+        seams,
     )
 
 
 def radius_keys(
-    cl: WireCenterline, bi: dict[str, Any], points: np.ndarray | None
+    cl: WireCenterline, bi: dict[str, Any], points: np.ndarray | None, seams: bool = True
 ) -> dict[str, Any]:
     """A bend's radius keys (radius_mm, centerline_radius_mm, arc_length_mm, radius_se_mm,
     radius_from, face_radius_mm, face_radius_se_mm): its fillet's (bi: its record in
     :func:`geometry.features.elements`: rho, rho_se, theta, extent, axis, center, d1, t_in and
     one_sided), weighed with its faces' reading where points (n, 3) mm are given
-    (:func:`combined`)."""
-    face = None if points is None else _face_reading(cl, bi, points)
+    (:func:`combined`; seams: as for :func:`face_radius`)."""
+    face = None if points is None else _face_reading(cl, bi, points, seams)
     radius, se, source = combined(
         float(bi["rho"] - 0.5 * bi["extent"]),
         float(bi["rho_se"]),

@@ -351,10 +351,11 @@ def _second_round(
     l2: Line,
     first: dict[str, Any],
     points: np.ndarray | None,
+    seams: bool,
 ) -> dict[str, Any]:
     """Bend r's fillet again between the refitted lines l1 and l2, on the samples from its
     first round's (first) tangent points +- FILLET_SIDE_MM; its radius off its faces too
-    (points, :func:`geometry.face_radius.radius_keys`)."""
+    (points, seams: :func:`geometry.face_radius.radius_keys`)."""
     s = cl.arc_mm
     a0 = _nearest_arc(cl, first["t_in"]) - FILLET_SIDE_MM
     a1 = _nearest_arc(cl, first["t_out"]) + FILLET_SIDE_MM
@@ -365,20 +366,21 @@ def _second_round(
     # its radius off its faces too, and the straights' ends at the tangent points of the fillet
     # of that radius (the fillet's own read the 3-D part's 30 deg bend 0.9 mm over the design's
     # radius and its straights 0.25 mm short, where the faces' radius was 0.04 mm off)
-    bi["radius_keys"] = keys = radius_keys(cl, bi, points)
+    bi["radius_keys"] = keys = radius_keys(cl, bi, points, seams)
     bi["ends"] = tangent_points(bi, keys["centerline_radius_mm"])
     return bi
 
 
 def elements(
-    cl: WireCenterline, regs: list[Region], points: np.ndarray | None = None
+    cl: WireCenterline, regs: list[Region], points: np.ndarray | None = None, seams: bool = True
 ) -> tuple[list[Element], dict[str, Any]]:
     """Design elements (:mod:`geometry.elements`) of a segmented centerline, and per-bend extras.
 
     Two rounds: lines from the curvature segmentation give the fillets' tangent points; the
     lines are fitted again on the whole straights between the tangent points, then the fillets.
     points (n, 3) mm: the scan's surface samples, for the bends' radii read off their faces too
-    (None: from the fillets alone).
+    (None: from the fillets alone); seams: look for registration seams in those (a mesh's, not
+    a cloud's: :mod:`geometry.face_seams`).
     """
     bends = [r for r in regs if r.kind == "B"]
     s = cl.arc_mm
@@ -390,7 +392,7 @@ def elements(
     ]
     lines = _refit_lines(cl, lines, bend_info)
     bend_info = [
-        _second_round(cl, r, lines[k], lines[k + 1], bend_info[k], points)
+        _second_round(cl, r, lines[k], lines[k + 1], bend_info[k], points, seams)
         for k, r in enumerate(bends)
     ]
     # rotations between consecutive bend planes, about the straight between them

@@ -37,16 +37,18 @@ EXTENT = WIRE_MM["width_mm"]  # a w bend: the width lies in its plane
 HALF_THINNING = 0.5 * (1.0 - EXTENT_FACTOR) * EXTENT
 
 
-def _surface(seed: int = 0) -> tuple[np.ndarray, dict]:
-    """Noisy surface samples (n, 3) mm of the bent wire and its bend record."""
+def _surface(seed: int = 0) -> tuple[np.ndarray, dict, np.ndarray]:
+    """Noisy surface samples (n, 3) mm of the bent wire, its bend record and the samples' true
+    surface normals (n, 3)."""
     deformation = Deformation((BendSection(0.03, 1.0, EXTENT_FACTOR),))
     mesh = sweep_mesh(BEND, WIRE_MM, step_mm=0.1, section_map=deformation)
-    pts, _ = trimesh.sample.sample_surface(mesh, 200_000, seed=seed)
+    pts, face = trimesh.sample.sample_surface(mesh, 200_000, seed=seed)
     rng = np.random.default_rng(seed)
-    return pts + rng.normal(0.0, 0.01, pts.shape), centerline(BEND, WIRE_MM).bends[0]
+    noisy = pts + rng.normal(0.0, 0.01, pts.shape)
+    return noisy, centerline(BEND, WIRE_MM).bends[0], mesh.face_normals[face]
 
 
-def _read(points: np.ndarray, bend: dict) -> FaceRadius | None:
+def _read(points: np.ndarray, bend: dict, seams: bool = True) -> FaceRadius | None:
     """face_radius from a fillet 0.3 mm too large, its center moved to match (case 2's kind of
     error), the legs' directions right."""
     d, b = np.asarray(bend["d"]), np.asarray(bend["b"])
@@ -58,20 +60,32 @@ def _read(points: np.ndarray, bend: dict) -> FaceRadius | None:
     t_in = center - rho * d
     frame = bend_frame(center, t1, t_in)
     across = 0.5 * WIRE_MM["height_mm"]
-    return face_radius(points, center, frame, math.radians(ANGLE_DEG), rho, EXTENT, across, 0.8)
+    theta = math.radians(ANGLE_DEG)
+    return face_radius(points, center, frame, theta, rho, EXTENT, across, 0.8, seams)
 
 
-def _side(points: np.ndarray, bend: dict, outer: bool) -> np.ndarray:
-    """The points of one half of the wire: outside or inside the bend's centerline radius."""
+def _half(points: np.ndarray, bend: dict, outer: bool) -> np.ndarray:
+    """(n,) bool: the points of one half of the wire, outside or inside the bend's centerline
+    radius."""
     rel = points - np.asarray(bend["center_mm"])
     b = np.asarray(bend["b"])
     r = np.linalg.norm(rel - np.outer(rel @ b, b), axis=1)
-    return points[(r > bend["rho_mm"]) == outer]
+    return (r > bend["rho_mm"]) == outer
+
+
+def _side(points: np.ndarray, bend: dict, outer: bool) -> np.ndarray:
+    """The points of one half of the wire (:func:`_half`)."""
+    return points[_half(points, bend, outer)]
 
 
 @pytest.fixture(scope="module")
-def surface():
+def sampled():
     return _surface()
+
+
+@pytest.fixture(scope="module")
+def surface(sampled):
+    return sampled[:2]
 
 
 @pytest.mark.parametrize("outer", [True, False])
@@ -146,6 +160,59 @@ def test_a_seam_that_halves_the_arc_leaves_the_radius(surface):
     read = _read(_seamed(side, bend, 15.0, 0.012), bend)
     assert read is not None
     assert abs(read.radius_mm - (R_MM - HALF_THINNING)) < 0.02, read
+
+
+def _at_boundary(
+    points: np.ndarray,
+    normals: np.ndarray,
+    bend: dict,
+    at_deg: float,
+    tilt_deg: float,
+    radial_mm: float,
+) -> np.ndarray:
+    """The points seen by a second view where two views' incidence ranks swap (n . w > 0, n the
+    surface's normal): w along the arc at at_deg turned by tilt_deg toward the bend's axis (the
+    flat parts there, the edge arcs elsewhere); the second view registered radial_mm off along
+    the radius of the rest of the arc and 0.006 mm along the axis (geometry.views' rigid motion)."""
+    c, d, b = (np.asarray(bend[k]) for k in ("center_mm", "d", "b"))
+    t1 = np.cross(d, b)
+    a, tilt = math.radians(at_deg), math.radians(tilt_deg)
+    w = math.cos(tilt) * (math.sin(a) * d + math.cos(a) * t1) + math.sin(tilt) * b
+    mid = math.radians(0.5 * (at_deg + ANGLE_DEG))
+    shift = radial_mm * (-math.cos(mid) * d + math.sin(mid) * t1) + 0.006 * b
+    view = (normals @ w > 0.0).astype(int)
+    return apply_registration(points, view, [(np.eye(3), np.zeros(3)), (np.eye(3), shift)])
+
+
+@pytest.mark.parametrize(
+    ("outer", "at_deg", "tilt_deg", "radial_mm"),
+    [(True, 22.0, -50.0, 0.012), (False, 24.0, 35.0, -0.010)],
+)
+def test_a_registration_seam_at_a_view_boundary_is_taken_out(
+    sampled, outer, at_deg, tilt_deg, radial_mm
+):
+    """One face seen by two views that part where their incidence ranks swap, a boundary that
+    crosses the flat at at_deg of the arc and its edge arcs elsewhere: the step found and taken
+    out, the radius within 0.05 mm of the seamless face's and within three of its standard
+    errors of the design's (an along-arc step read them 0.064 and 0.108 mm off the seamless)."""
+    points, bend, normals = sampled
+    half = _half(points, bend, outer)
+    seamless = _read(points[half], bend)
+    seamed = _at_boundary(points[half], normals[half], bend, at_deg, tilt_deg, radial_mm)
+    read = _read(seamed, bend)
+    assert read is not None and seamless is not None
+    assert abs(read.radius_mm - seamless.radius_mm) < 0.05, (read, seamless)
+    expected = R_MM + (-HALF_THINNING if outer else HALF_THINNING)
+    assert abs(read.radius_mm - expected) < 3.0 * read.se_mm, (read, expected)
+
+
+@pytest.mark.parametrize("outer", [True, False])
+def test_a_seamless_face_takes_no_step(surface, outer):
+    """One face seen whole by one view: no boundary's step brings STEP_GAIN, so the reading is
+    the one without the search."""
+    points, bend = surface
+    side = _side(points, bend, outer)
+    assert _read(side, bend) == _read(side, bend, seams=False)
 
 
 def test_no_face_seen_reads_nothing(surface):
