@@ -23,8 +23,8 @@ The fit (:func:`_revolution_fit`): the flat's radius, one radius per thin bin of
 and the axis' position in the bend plane, robust Gauss-Newton started about the fillet's center
 (the radii first, the axis held, so that outliers are out before it moves; its steps bounded:
 a 30 deg arc pins the axis along its bisector only by its sagitta), and with them the step
-of a registration seam where a face passes from one view to the next along the arc and the
-residuals show it (:mod:`geometry.face_seams`). The bend's radius (:func:`combined`) is
+of a registration seam where a face passes from one view to the next at a view boundary and
+the residuals show it (:mod:`geometry.face_seams`). The bend's radius (:func:`combined`) is
 the inverse-variance mean of the fillet's and the faces' readings, each
 with what its own fit does not see: a read of a bend's curvature is one of a sagitta, theta^2 / 8
 of the radius (0.034 at 30 deg), so micrometres of the face's position across its arc are a

@@ -49,8 +49,10 @@ if TYPE_CHECKING:
 #: what seamless faces show (independent scan generators: the realistic profile without seams,
 #: the 3-D part's bends of 30 to 60 deg, 3 wires, 60 scans, 179 readings: median 12, 99 % below
 #: 20.4, the highest 24.1; the synthetic bend of tests/geometry/test_face_radius, 8 faces: 8 to
-#: 15); with the seams, 41 of 89 such readings reach it, 7 of the 29 bends of 30 deg
-STEP_GAIN = 25.0
+#: 15). With the seams (45 other scans) the steps so kept brought the rms radius error of the
+#: 30 / 45 / 60 deg bends from 0.063 / 0.038 / 0.025 mm to 0.055 / 0.026 / 0.016; those
+#: between 25 and 30 brought nothing (0.054 / 0.027 / 0.017 with them)
+STEP_GAIN = 30.0
 #: the steepest bend whose faces are searched, deg: a seam of 0.01 mm moves a radius read off
 #: the sagitta as 1 / theta^2, at 65 deg a fifth of what it does at 30 (0.12 mm there), while a
 #: tight bend's face parts from a surface of revolution enough for a boundary's step to fit it
