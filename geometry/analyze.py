@@ -134,7 +134,7 @@ def _clean(e: Element) -> dict[str, Any]:
 
 
 def _elements_of(
-    cl: WireCenterline, points: np.ndarray, seams: bool
+    cl: WireCenterline, points: np.ndarray, seams: bool = True
 ) -> tuple[list[Element], list[int]]:
     """The design elements along the centerline's direction, the curvature's segmentation
     corrected by what the elements show (:func:`_merged`, up to MERGE_ROUNDS times), and per
