@@ -21,9 +21,9 @@ from geometry.readers import (
     _ply_header,
     _ply_vertices,
     _xyz_columns,
+    picked,
 )
 from geometry.source import ScanSource, Source, as_source
-from geometry.textrows import pick
 
 #: the most points of a cloud the face fits read (a deterministic uniform subset beyond): 4
 #: times the budget, where a 30 deg bend's one face reads with half the samples' standard error
@@ -57,7 +57,7 @@ def binary_cloud(
             return None
         endian = "<" if fmt == "binary_little_endian" else ">"
         rec, xyz = _ply_vertices(data, offset, vert, endian, _xyz_columns(vert, src.name), src.name)
-    rec = rec[pick(len(rec), max_points, seed)]
+    rec = picked(rec, max_points, seed)
     out = np.empty((len(rec), 3), np.float32)  # a column at a time: no copy beside it
     for k, c in enumerate(xyz):
         out[:, k] = rec[c]

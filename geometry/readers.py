@@ -245,6 +245,14 @@ def _ply_vertices(
     return data[offset:need].view(vdt), [names[c] for c in cols]
 
 
+def picked(rec: np.ndarray, max_points: int, seed: int) -> np.ndarray:
+    """The records (n,) of a binary cloud that :func:`geometry.textrows.pick` keeps, (k,) in
+    order (all of them: rec itself). Gathered by np.take: a structured array's fancy index
+    copies field by field (400k of a 1 M-point PLY's records: 35 ms, np.take 2.4 ms)."""
+    idx = pick(len(rec), max_points, seed)
+    return rec if isinstance(idx, slice) else np.take(rec, idx)
+
+
 def _xyz_columns(el: _Element, name: str) -> list[int]:
     names = [p[0] for p in el.props]
     if not {"x", "y", "z"} <= set(names):
@@ -274,8 +282,7 @@ def read_ply(
     rec, xyz = _ply_vertices(data, offset, vert, endian, cols, src.name)
     need = offset + rec.nbytes
     if face is None or face.count == 0:
-        idx = pick(vert.count, max_points, seed)
-        sub = rec[idx]
+        sub = picked(rec, max_points, seed)
         return None, np.stack([sub[c].astype(np.float64) for c in xyz], axis=1)
     fdt = _ply_dtype(face, endian, src.name)
     fend = need + face.count * fdt.itemsize
@@ -392,7 +399,7 @@ def read_pcd(source: ScanSource | Source, max_points: int, seed: int) -> np.ndar
         return text_rows(data, offset, cols, src.name, max_points, seed, max_rows=n)[:, first]
     if kind != "binary":
         return _pcd_by_open3d(src)
-    sub = _pcd_records(data, offset, h, names, counts, n, src.name)[pick(n, max_points, seed)]
+    sub = picked(_pcd_records(data, offset, h, names, counts, n, src.name), max_points, seed)
     return np.stack([sub[c].astype(np.float64) for c in "xyz"], axis=1)
 
 
