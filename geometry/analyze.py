@@ -220,12 +220,13 @@ def analyze_points(
     stages: dict[str, float] = {}
     with timed(stages, "clean"):
         pts = io.check_points(points, name)
-        pts = io.keep_largest_component(pts, name=name)
-        pts = io.point_budget(pts)
+        whole, graph = io.largest_component(pts, name=name)
+        pts = io.point_budget(whole)
         if len(pts) < io.MIN_POINTS:
             raise ScanError(f"{name}: too few surface points left after dropping fragments")
     with timed(stages, "centerline"):
-        cl = centerline_from_points(pts, name=name, nominal=_nominal(wire))
+        graph = graph if pts is whole else None  # (the graph of the points before the budget)
+        cl = centerline_from_points(pts, name=name, nominal=_nominal(wire), graph=graph)
     stages.update({f"centerline.{k}": v for k, v in cl.stage_seconds.items()})
     with timed(stages, "checks"):
         _plausible(cl, name, pts)

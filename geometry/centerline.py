@@ -38,6 +38,7 @@ from geometry.curve import arc_length, derivatives, transport_frame
 from geometry.cuts import cut
 from geometry.errors import ScanError
 from geometry.graph_guess import initial_guess
+from geometry.io import VoxelGraph
 from geometry.leg_ends import END_TRIM_MM, arc_of, rebuild_ends
 from geometry.passes import (
     Carry,
@@ -342,14 +343,18 @@ def _spline(full: np.ndarray, spacing_mm: float) -> tuple[np.ndarray, np.ndarray
 
 
 def centerline_from_points(
-    points: np.ndarray, name: str = "scan", nominal: Section | None = None
+    points: np.ndarray,
+    name: str = "scan",
+    nominal: Section | None = None,
+    graph: VoxelGraph | None = None,
 ) -> WireCenterline:
     """Steps 2 to 9 for cleaned surface samples (m, 3) mm (nominal: the wire's section as
-    scanned, (hw, hh, r) mm, or None); the stages' wall seconds (graph guess, passes, spline and
-    ends) are in ``stage_seconds``."""
+    scanned, (hw, hh, r) mm, or None; graph: their voxel graph when built already,
+    :func:`geometry.io.largest_component`); the stages' wall seconds (graph guess, passes,
+    spline and ends) are in ``stage_seconds``."""
     stages: dict[str, float] = {}
     with timed(stages, "graph_guess"):
-        guess = initial_guess(points, name=name)
+        guess = initial_guess(points, name=name, graph=graph)
     cl = refine(points, guess, name=name, nominal=nominal)
     cl.stage_seconds = {**stages, **cl.stage_seconds}
     return cl

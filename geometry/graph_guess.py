@@ -5,10 +5,14 @@ that distance give an ordered polyline.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-from scipy.spatial import cKDTree
 
 from geometry.errors import ScanError
+
+if TYPE_CHECKING:
+    from geometry.io import VoxelGraph
 
 
 def initial_guess(
@@ -17,16 +21,20 @@ def initial_guess(
     link_mm: float = 1.8,
     bin_mm: float = 1.5,
     name: str = "scan",
+    graph: VoxelGraph | None = None,
 ) -> np.ndarray:
-    """Ordered rough centerline (k, 3) mm from the geodesic distance on a voxel graph."""
+    """Ordered rough centerline (k, 3) mm from the geodesic distance on a voxel graph (graph:
+    the points' :class:`geometry.io.VoxelGraph` when built already, of voxel_mm and link_mm;
+    else built here)."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import dijkstra
 
-    from geometry.io import voxel_downsample
+    from geometry.io import voxel_graph
 
-    cent, _ = voxel_downsample(points, voxel_mm)
-    tree = cKDTree(cent)
-    pairs = tree.query_pairs(link_mm, output_type="ndarray")
+    given = None if graph is None else (len(graph.label), graph.voxel_mm, graph.link_mm)
+    if graph is None or given != (len(points), voxel_mm, link_mm):
+        graph = voxel_graph(points, voxel_mm, link_mm)
+    cent, pairs = graph.cent, graph.pairs
     if len(pairs) == 0:
         raise ScanError(f"{name}: the surface samples are too sparse to form a wire")
     dist = np.linalg.norm(cent[pairs[:, 0]] - cent[pairs[:, 1]], axis=1)

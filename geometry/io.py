@@ -309,6 +309,28 @@ def check_points(points: np.ndarray, name: str = "scan") -> np.ndarray:
     return pts
 
 
+@dataclass
+class VoxelGraph:
+    """The voxel-centroid graph of surface samples (n, 3) mm: centroids cent (k, 3) mm of the
+    voxels of voxel_mm, label (n,) int each sample's voxel, pairs (e, 2) int the centroids
+    closer than link_mm."""
+
+    cent: np.ndarray
+    label: np.ndarray
+    pairs: np.ndarray
+    voxel_mm: float
+    link_mm: float
+
+
+def voxel_graph(points: np.ndarray, voxel_mm: float = 1.0, link_mm: float = 1.8) -> VoxelGraph:
+    """The :class:`VoxelGraph` of points (n, 3) mm."""
+    from scipy.spatial import cKDTree
+
+    cent, label = voxel_downsample(points, voxel_mm)
+    pairs = cKDTree(cent).query_pairs(link_mm, output_type="ndarray")
+    return VoxelGraph(cent, label, pairs, voxel_mm, link_mm)
+
+
 def keep_largest_component(
     points: np.ndarray, voxel_mm: float = 1.0, link_mm: float = 1.8, name: str = "scan"
 ) -> np.ndarray:
@@ -317,18 +339,24 @@ def keep_largest_component(
     points: (n, 3) mm. Components of the voxel-centroid graph with edges shorter than link_mm.
     Returns the points of the largest component, (m, 3) mm.
     """
-    from scipy.sparse.csgraph import connected_components
-    from scipy.spatial import cKDTree
+    return largest_component(points, voxel_mm, link_mm, name)[0]
 
-    cent, label = voxel_downsample(points, voxel_mm)
-    tree = cKDTree(cent)
-    pairs = tree.query_pairs(link_mm, output_type="ndarray")
+
+def largest_component(
+    points: np.ndarray, voxel_mm: float = 1.0, link_mm: float = 1.8, name: str = "scan"
+) -> tuple[np.ndarray, VoxelGraph | None]:
+    """:func:`keep_largest_component`, and the :class:`VoxelGraph` of the points it returns
+    when they are all of them (None when it dropped fragments): the rough centerline's graph
+    (:func:`geometry.graph_guess.initial_guess`), not built twice."""
     from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
 
-    graph = coo_matrix(
+    graph = voxel_graph(points, voxel_mm, link_mm)
+    cent, label, pairs = graph.cent, graph.label, graph.pairs
+    coo = coo_matrix(
         (np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(cent), len(cent))
     )
-    n_comp, comp = connected_components(graph, directed=False)
+    n_comp, comp = connected_components(coo, directed=False)
     if n_comp > 1:
         sizes = np.bincount(comp[label], minlength=n_comp)
         order = np.argsort(sizes)[::-1]
@@ -337,8 +365,8 @@ def keep_largest_component(
                 f"{name}: the scan holds {int(np.sum(sizes > 0.25 * sizes[order[0]]))} "
                 "separate parts of similar size (two wires?); scan one hairpin"
             )
-        points = points[comp[label] == order[0]]
-    return points
+        return points[comp[label] == order[0]], None
+    return points, graph
 
 
 def point_budget(points: np.ndarray, max_points: int = POINT_BUDGET, seed: int = 0) -> np.ndarray:

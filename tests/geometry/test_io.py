@@ -111,3 +111,18 @@ def test_mesh_samples_lie_where_the_phong_rule_puts_them(result):
     want = p + io.PHONG * np.einsum("nk,nkj->nj", w, off[..., None] * n) * smooth[:, None]
     got = io._lifted(tri, fid, w, ids, corner_n, normals)
     assert smooth.mean() > 0.5 and np.abs(got - want).max() < 1e-12
+
+
+def test_the_fragment_check_hands_its_voxel_graph_to_the_rough_centerline(result):
+    """The voxel graph of a scan kept whole is the one the rough centerline builds (the same
+    guess from it); a scan that lost a fragment hands none on (its graph is of other points)."""
+    from geometry.graph_guess import initial_guess
+    from geometry.io import largest_component
+
+    points = np.asarray(result.mesh.vertices, float)
+    kept, graph = largest_component(points)
+    assert kept is points and graph is not None
+    assert np.array_equal(initial_guess(points, graph=graph), initial_guess(points))
+    fragment = points[:50] + np.array([0.0, 0.0, 40.0])
+    kept, graph = largest_component(np.vstack([points, fragment]))
+    assert graph is None and np.array_equal(kept, points)
