@@ -121,7 +121,7 @@ def good_scan(tmp_path_factory):
 @pytest.mark.parametrize(
     "module, name, exc",
     [
-        ("geometry.io", "keep_largest_component", IndexError),
+        ("geometry.io", "largest_component", IndexError),
         ("geometry.passes", "fit_keystones", np.linalg.LinAlgError),
         ("geometry.features", "fillet_fit", ZeroDivisionError),
     ],
