@@ -31,8 +31,8 @@ def initial_guess(
 
     from geometry.io import voxel_graph
 
-    given = None if graph is None else (len(graph.label), graph.voxel_mm, graph.link_mm)
-    if graph is None or given != (len(points), voxel_mm, link_mm):
+    wanted = (len(points), voxel_mm, link_mm)
+    if graph is None or (len(graph.label), graph.voxel_mm, graph.link_mm) != wanted:
         graph = voxel_graph(points, voxel_mm, link_mm)
     cent, pairs = graph.cent, graph.pairs
     if len(pairs) == 0:
