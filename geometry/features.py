@@ -40,7 +40,6 @@ from geometry.centerline import WireCenterline
 from geometry.elements import Bend, Element, Straight, Torsion
 from geometry.errors import ScanError
 from geometry.face_radius import radius_keys, tangent_points
-from geometry.halves import each_in_halves
 from geometry.seams import fit_straight
 from geometry.segment import Region
 from geometry.torsion_ramp import torsion_ramp
@@ -390,12 +389,10 @@ def elements(
         for k, r in enumerate(bends)
     ]
     lines = _refit_lines(cl, lines, bend_info)
-    # the bends' face fits on two cores (each bend's alone: the same result)
-    first = bend_info
-    bend_info = each_in_halves(
-        lambda k: _second_round(cl, bends[k], lines[k], lines[k + 1], first[k], points),
-        len(bends),
-    )
+    bend_info = [
+        _second_round(cl, r, lines[k], lines[k + 1], bend_info[k], points)
+        for k, r in enumerate(bends)
+    ]
     # rotations between consecutive bend planes, about the straight between them
     for k, bi in enumerate(bend_info):
         if k == 0:

@@ -57,14 +57,6 @@ def in_row_halves(work: Callable[[slice], T], n_rows: int, min_rows: int = MIN_P
     return _both(work, slice(0, n_rows // 2), slice(n_rows // 2, n_rows))
 
 
-def each_in_halves(work: Callable[[int], T], n: int) -> list[T]:
-    """``[work(i) for i in range(n)]`` for n independent items whose work is mostly NumPy's
-    on large arrays (a bend's face fit on a million-point cloud): the second half of them on a
-    thread of its own."""
-    parts = in_row_halves(lambda rows: [work(i) for i in range(n)[rows]], n, min_rows=2)
-    return [out for part in parts for out in part]
-
-
 def _both(work: Callable[[Any], T], first: Any, second: Any) -> list[T]:
     """[work(first), work(second)], the second on a thread of its own."""
     with ThreadPoolExecutor(max_workers=1) as pool:
