@@ -194,6 +194,8 @@ def angle_se_rad(
     their plane (unit normal (3,)) from their direction covariances cov1, cov2 (3, 3) rad^2:
     only each line's error across it in that plane turns the angle. None when a covariance is
     not finite (a line of too few points)."""
+    if not (np.all(np.isfinite(cov1)) and np.all(np.isfinite(cov2))):
+        return None  # said, not computed: inf times an axis' zero component is nan
     across1, across2 = np.cross(normal, d1), np.cross(normal, d2)
     var = float(across1 @ cov1 @ across1 + across2 @ cov2 @ across2)
     return math.sqrt(var) if math.isfinite(var) else None

@@ -6,10 +6,12 @@ Truth: centerline points drawn here on a known line, stepped where a view change
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from geometry.elements import fit_line_robust
-from geometry.seams import fit_straight, straight_line
+from geometry.seams import angle_se_rad, fit_straight, straight_line
 
 DIRECTION = np.array([0.6, 0.64, 0.48])  # unit
 
@@ -88,3 +90,16 @@ def test_a_seams_step_widens_the_lines_se_and_it_still_covers_the_error():
     z_step, se_step = _z_scores(noise, 0.02)
     assert np.median(se_step) > 1.1 * np.median(se_plain)
     assert 0.85 < np.sqrt(np.mean(z_step * z_step)) < 1.25
+
+
+def test_an_angle_from_a_line_of_too_few_points_has_no_standard_error_and_no_warning():
+    """A line fitted on too few points has an infinite direction covariance: the angle's standard
+    error is None, said without computing with inf (inf times an axis' zero component is nan,
+    a RuntimeWarning in the test run of a machine-model loop)."""
+    d1, d2, normal = np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), np.array([0, 0, 1.0])
+    finite = np.diag([1e-8, 1e-8, 1e-8])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert angle_se_rad(np.full((3, 3), np.inf), finite, d1, d2, normal) is None
+        se = angle_se_rad(finite, finite, d1, d2, normal)
+    assert se is not None and abs(se - np.sqrt(2e-8)) < 1e-12
