@@ -20,16 +20,15 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from geometry.bend_axes import QUARTER, quarter_off, quarter_turns, section_angles
+from geometry.contour_coverage import Coverage, coverage
 from geometry.course import fill_gaps, in_line, on_course
 from geometry.curve import arc_length
 from geometry.cuts import Cuts
 from geometry.errors import ScanError
 from geometry.faces import MIN_POOLED, by_faces
 from geometry.keystone import (
-    Coverage,
     Distance,
     Keystones,
-    coverage,
     fit_edge_radius,
     fit_keystones,
     frame_points,

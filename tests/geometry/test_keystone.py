@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
+from geometry.contour_coverage import coverage
 from geometry.keystone import (
     Keystones,
-    coverage,
     fit_keystones,
     frame_points,
     inner_vertices,
