@@ -175,6 +175,7 @@ class Recorder:
         log_styles(rec, self.tolerance_deg.tolist())
         log_nominal(rec, self.nominal_mm)
         self.rec, self.writer, self.day, self.path = rec, writer, day, path
+        segments.writing(path, True)  # not a segment a crash cut off (a part type beside it)
 
     def _stream(self, run: int | None) -> RecordingStream | None:
         """The stream for today (rotating at midnight, local time), with times set; None while
@@ -259,6 +260,7 @@ class Recorder:
         finally:
             if writer is not None:
                 writer.close()
+                segments.writing(writer.path, False)
 
     def flush(self) -> None:
         """Hand what was logged to the file; a failure stops the recording (:meth:`_stop`)."""

@@ -42,6 +42,12 @@ FOOTER_TRAILER = b"RRF2FOOT\x01\x00\x00\x00"
 
 Outcome = Literal["clean", "repaired", "set-aside", "later", "gone"]
 
+#: The segments this process is writing now (absolute paths). A cell has a recorder per part
+#: type, each repairing the marked segments when it starts: the second to start must not take the
+#: first's live segment (marked, no footer yet) for one a crash cut off. It did: it rewrote it and
+#: deleted the file the first went on writing into.
+_live: set[str] = set()
+
 
 @dataclass(frozen=True)
 class Repair:
@@ -77,14 +83,30 @@ def mark_closed(segment: Path) -> None:
     marker(segment).unlink(missing_ok=True)
 
 
+def writing(segment: Path, live: bool) -> None:
+    """Say this process writes ``segment`` now (True: a recorder's stream is on it) or no longer
+    (False: its stream let go, the footer written or not); :func:`open_segments` leaves a live
+    one alone."""
+    key = os.path.abspath(segment)
+    if live:
+        _live.add(key)
+    else:
+        _live.discard(key)
+
+
 def open_segments(folder: Path) -> list[Path]:
-    """The segments whose marker is still there, by name."""
+    """The segments whose marker is still there, by name, but for those this process is
+    writing (:func:`writing`)."""
     if not folder.is_dir():
         return []
     return sorted(
-        folder / p.name[1 : -len(MARKER_SUFFIX)]
-        for p in folder.iterdir()
-        if p.name.startswith(".") and p.name.endswith(".rrd" + MARKER_SUFFIX)
+        segment
+        for segment in (
+            folder / p.name[1 : -len(MARKER_SUFFIX)]
+            for p in folder.iterdir()
+            if p.name.startswith(".") and p.name.endswith(".rrd" + MARKER_SUFFIX)
+        )
+        if os.path.abspath(segment) not in _live
     )
 
 

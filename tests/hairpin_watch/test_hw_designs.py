@@ -11,10 +11,23 @@ import shutil
 import signal
 import sqlite3
 import subprocess
+from datetime import date
 from pathlib import Path
 
 import pytest
-from hwkit import DESIGNS, PAPER, PY, REPO, SPATIAL, design_dict, start_daemon, wait_for, write_part
+from hwkit import (
+    DESIGNS,
+    PAPER,
+    PY,
+    REPO,
+    SPATIAL,
+    design_dict,
+    read_texts,
+    rerun_verify,
+    start_daemon,
+    wait_for,
+    write_part,
+)
 
 from hairpin_watch.cellfolder import add_design, cell_status, create_cell
 from hairpin_watch.daemon import Daemon
@@ -129,6 +142,26 @@ def test_a_design_added_to_a_running_daemon_gets_its_run_0_without_a_restart(tmp
     assert [d["part"] for d in cell_status(cell)["designs"]] == ["paper-3x60", "pin-45-70"]
     log = (cell / "hairpin-watch.log").read_text()
     assert "design pin-45-70 added" in log and "restart the daemon" not in log
+
+
+def test_each_part_type_keeps_its_own_recording_while_the_others_start(tmp_path):
+    """The second part type's recorder starts while the first's segment is open (marked, no
+    footer yet): it must not take that live segment for one a crash cut off. It did: rewrote it
+    with a footer and deleted the file the first went on writing into, so the first part type's
+    recording lost every event after its run 0."""
+    cell = tmp_path / "cell"
+    create_cell(cell, [PAPER, PIN], parts_per_run=2, name="two", overrides={})
+    scan = cell / "inbox" / "paper-3x60_a.stl"
+    with Daemon(cell, today=lambda: date(2026, 12, 25)) as d:
+        write_part(scan, (59.9, 59.8, 59.9), seed=1)
+        assert d.process_file(scan).status == "accepted"
+    first, second = (cell / "recordings" / f"{n}-2026-12-25.rrd" for n in ("two", "two-pin-45-70"))
+    assert sorted(p.name for p in first.parent.glob("*.rrd")) == sorted([first.name, second.name])
+    assert rerun_verify(first) is None and rerun_verify(second) is None
+    texts = read_texts([first])
+    assert any(t.startswith("run 0 of paper-3x60 issued") for t in texts)
+    assert any(t.startswith("accepted paper-3x60_a.stl") for t in texts)
+    assert any(t.startswith("run 0 of pin-45-70 issued") for t in read_texts([second]))
 
 
 def test_adding_a_design_of_a_part_the_cell_has_is_refused(tmp_path):
