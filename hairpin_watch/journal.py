@@ -26,6 +26,7 @@ from typing import Any
 from hairpin_watch import backups
 from hairpin_watch.errors import UserError
 from hairpin_watch.faults import is_damage
+from hairpin_watch.rejects import DECIDED_BY_NAME
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS scans (
@@ -266,9 +267,14 @@ class Journal:
         self.db.executemany("UPDATE scans SET outlier = 1 WHERE id = ?", [(i,) for i in scan_ids])
 
     def first_by_sha(self, sha256: str) -> sqlite3.Row | None:
-        """The first non-duplicate row with this content (the one that had the effect)."""
+        """The first non-duplicate row with this content (the one that had the effect), a
+        reject of the file's name aside (:data:`~hairpin_watch.rejects.DECIDED_BY_NAME`: the
+        content under another name is decided again)."""
+        by_name = ", ".join(f"'{kind}'" for kind in DECIDED_BY_NAME)
         return self.db.execute(
-            "SELECT * FROM scans WHERE sha256 = ? AND status != 'duplicate' ORDER BY id LIMIT 1",
+            "SELECT * FROM scans WHERE sha256 = ? AND status != 'duplicate' AND NOT ("
+            f"status = 'rejected' AND coalesce(json_extract(features, '$.kind'), '') IN ({by_name})"
+            ") ORDER BY id LIMIT 1",
             (sha256,),
         ).fetchone()
 

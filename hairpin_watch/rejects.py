@@ -41,6 +41,10 @@ class RejectKind(StrEnum):
     INTERNAL_ERROR = "internal-error"  # a defect in hairpin-watch: traceback in the log
 
 
+#: rejects that are the file name's fault, not the content's: the same content under a corrected
+#: name (or once its run has a program) is decided again, not a duplicate of the reject
+DECIDED_BY_NAME = (RejectKind.UNKNOWN_RUN, RejectKind.AMBIGUOUS_PART)
+
 #: rejects whose file's geometry was read (the recording shows their mesh)
 GEOMETRY_READ = (RejectKind.UNREADABLE, RejectKind.ANOTHER_PART, RejectKind.IMPLAUSIBLE_DEVIATION)
 

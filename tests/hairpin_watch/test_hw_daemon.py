@@ -192,6 +192,26 @@ def test_same_content_twice_has_one_effect(tmp_path):
     ]
 
 
+def test_a_scan_rejected_for_its_name_is_taken_under_a_corrected_name(tmp_path):
+    """unknown-run and ambiguous-part are the name's fault, not the content's (ambiguous-part's
+    reason says "name its part in the file name"): the same content renamed is decided again,
+    not a duplicate of the reject. Once it counted, a third copy is a duplicate of that."""
+    cell = make_cell(tmp_path, parts_per_run=2)
+    staging = tmp_path / "s"
+    staging.mkdir()
+    write_part(staging / "part_run-5_0.stl", [59.5, 59.5, 59.5], seed=8)
+    shutil.copy(staging / "part_run-5_0.stl", staging / "part_run-0_0.stl")
+    shutil.copy(staging / "part_run-5_0.stl", staging / "again.stl")
+    with Daemon(cell) as d:
+        named = d.process_file(staging / "part_run-5_0.stl")
+        renamed = d.process_file(staging / "part_run-0_0.stl")
+        third = d.process_file(staging / "again.stl")
+    assert (named.status, named.kind) == ("rejected", "unknown-run")
+    assert (renamed.status, renamed.run) == ("accepted", 0)
+    assert third.status == "duplicate" and "part_run-0_0.stl (accepted)" in third.reason
+    assert [r["status"] for r in journal_rows(cell)] == ["rejected", "accepted", "duplicate"]
+
+
 def test_parts_per_run_mean_outlier_and_run_names(tmp_path):
     cell = make_cell(tmp_path, parts_per_run=4)
     staging = tmp_path / "s"
