@@ -53,7 +53,7 @@ from hairpin_watch.effects import Effects
 from hairpin_watch.errors import UserError
 from hairpin_watch.faults import FolderFault
 from hairpin_watch.inbox import inbox_files, young
-from hairpin_watch.journal import Journal, row_json
+from hairpin_watch.journal import Journal, describe_counts, row_json
 from hairpin_watch.locking import CellLock
 from hairpin_watch.measure import Measurement, measure_file
 from hairpin_watch.outlet import Outlet
@@ -164,7 +164,8 @@ class Daemon:
         self.event(
             "INFO",
             f"started on {self.cell_dir} (part {', '.join(latest)}, latest run "
-            f"{', '.join(map(str, latest.values()))}, journal {self.journal.counts() or 'empty'})",
+            f"{', '.join(map(str, latest.values()))}, journal "
+            f"{describe_counts(self.journal.counts(), 'empty')})",
             run=max(latest.values()),
         )
         held = self.journal.held_entries()

@@ -344,6 +344,7 @@ class Journal:
         ).fetchall()
 
     def counts(self) -> dict[str, int]:
+        """Scans per status (accepted, rejected, duplicate), only those with any."""
         return {
             r[0]: r[1]
             for r in self.db.execute("SELECT status, COUNT(*) FROM scans GROUP BY status")
@@ -458,3 +459,8 @@ def row_json(row: sqlite3.Row | None, key: str) -> Any:
     if row is None or row[key] is None:
         return None
     return json.loads(row[key])
+
+
+def describe_counts(counts: dict[str, int], none: str = "none") -> str:
+    """:meth:`Journal.counts` as a user reads it: ``3 accepted, 2 rejected`` (``none`` for none)."""
+    return ", ".join(f"{n} {status}" for status, n in sorted(counts.items())) or none

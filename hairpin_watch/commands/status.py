@@ -22,6 +22,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from hairpin_watch.cellfolder import cell_status
+    from hairpin_watch.journal import describe_counts
 
     status = cell_status(args.cell_dir, args.rejects)
     if args.json:
@@ -30,7 +31,7 @@ def run(args: argparse.Namespace) -> int:
     designs = status["designs"] or [status]
     print(
         f"cell {status['cell']}: part {', '.join(str(d['part']) for d in designs)}, scans "
-        f"{status['counts'] or 'none'}"
+        f"{describe_counts(status['counts'])}"
     )
     for design in designs:
         if len(designs) > 1:

@@ -71,6 +71,7 @@ def test_init_watch_once_status(tmp_path):
     assert status["controller"]["law"] == "kalman" and status["batch"] is None
     (cell / "inbox" / "waiting.stl").write_bytes(b"x")
     text = hw("status", cell).stdout
+    assert text.splitlines()[0] == "cell cell-a: part spatial-4bend, scans 1 accepted, 1 rejected"
     assert "latest program: run 0" in text and "1 of 2 part(s)" in text
     assert "controller: kalman" in text and "verdicts of run 0: 0 of 1 part(s) in tolerance" in text
     assert "one.stl: out of tolerance: BOP 1 -0.49" in text
