@@ -205,8 +205,10 @@ def atomic_write(path: str | Path, blocks: Iterable[bytes]) -> None:
         finally:
             os.close(fd)
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         tmp.unlink(missing_ok=True)
+        if isinstance(exc, OSError) and exc.filename == str(tmp):
+            exc.filename = str(path)  # the file asked for, not our temporary name beside it
         raise
     fsync_path(path.parent)
 

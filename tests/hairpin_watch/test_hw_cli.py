@@ -100,6 +100,15 @@ def test_watch_refuses_programs_the_journal_does_not_know(tmp_path):
     assert done.returncode == 2 and "journal does not know" in done.stderr
 
 
+def test_a_report_into_a_folder_that_is_not_there_names_the_users_path(tmp_path):
+    """The one line names the file the user asked for, not the temporary file beside it."""
+    cell = make_cell(tmp_path)
+    out = tmp_path / "no-such-folder" / "shift.html"
+    done = hw("report", cell, "--out", out, check=False)
+    assert done.returncode == 2 and not out.parent.exists()
+    assert done.stderr == f"hairpin-watch report: error: no such file or directory: {out}\n"
+
+
 def test_watch_refuses_a_changed_design(tmp_path):
     cell = make_cell(tmp_path)
     hw("watch", cell, "--once")
