@@ -45,7 +45,8 @@ def run_rows(program: dict[str, Any], closing: dict[str, Any]) -> tuple[np.ndarr
 
 def from_journals(cells: Sequence[str | Path], *, weight: int, metamodel: Any) -> dict[str, Any]:
     """The training rows of the cells' journals (read-only): {"x" (n, 7), "springback" (n,),
-    "weight", "record"}; rows outside the metamodel's validity are left out (counted).
+    "weight", "record"}; rows outside the metamodel's validity and rows of no springback (a bend
+    measured at or beyond its die angle) are left out (counted).
     UserError for a folder that is no cell or has no closed run."""
     if weight < 1:
         raise UserError(f"--journal-weight must be at least 1, got {weight}")
@@ -70,15 +71,20 @@ def from_journals(cells: Sequence[str | Path], *, weight: int, metamodel: Any) -
         raise UserError(f"no closed run in {', '.join(map(str, cells))}")
     x, y = np.vstack(xs), np.concatenate(ys)
     inside = np.array([r is None for r in metamodel.check(x)], bool)
+    # a bend measured at or beyond its die angle (a bad scan, an over-bend) has no springback
+    # to learn: the training takes the log of springback / angle
+    springs = y > 0
+    keep = inside & springs
     return {
-        "x": x[inside],
-        "springback": y[inside],
+        "x": x[keep],
+        "springback": y[keep],
         "weight": int(weight),
         "record": {
             "cells": cells_record,
             "runs": sum(c["runs"] for c in cells_record),
-            "rows": int(inside.sum()),
+            "rows": int(keep.sum()),
             "left_out_outside_validity": int((~inside).sum()),
+            "left_out_no_springback": int((inside & ~springs).sum()),
             "weight": int(weight),
             "rows_are": "measured springback u - y at the nominal wire, die and die angle u "
             "(machine and batch effects included)",

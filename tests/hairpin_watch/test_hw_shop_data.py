@@ -24,7 +24,13 @@ LOSS_DEG = [1.0, 0.9, 1.1]  # the stand-in machine's arc lost per bend, deg
 def cell(tmp_path_factory):
     """A cell whose journal holds run 0 (closed, measured LOSS_DEG short of the metamodel) and
     run 1 (open)."""
-    cell_dir = make_cell(tmp_path_factory.mktemp("shop"), PAPER)
+    return closed_cell(tmp_path_factory.mktemp("shop"), LOSS_DEG)
+
+
+def closed_cell(root, loss_deg):
+    """A cell whose run 0 is closed, measured ``loss_deg`` (per bend) short of the metamodel;
+    (cell, die angles u, measured angles)."""
+    cell_dir = make_cell(root, PAPER)
     config = load_config(cell_dir)
     design = load_design(config.design_path)
     with Journal(config.journal_path) as journal:
@@ -42,7 +48,7 @@ def cell(tmp_path_factory):
                     ]
                 )  # fmt: skip
             )
-            - np.array(LOSS_DEG)
+            - np.array(loss_deg)
         )
         journal.close_run(0, {"measured_deg": measured.tolist(), "stderr_deg": [0.01] * 3})
         journal.add_run(1, state=first.state, program={**first.document, "run": 1},
@@ -60,6 +66,18 @@ def test_rows_are_the_measured_springback_at_the_nominal_inputs(cell):
     record = shop["record"]
     assert record["runs"] == 1 and record["rows"] == 3 and record["weight"] == 3
     assert record["cells"][0]["name"] == load_config(cell_dir).name
+
+
+def test_a_bend_measured_beyond_its_die_angle_is_left_out_and_counted(tmp_path):
+    """No springback (a bad scan's +3 deg, a bend the machine over-bent) is nothing the
+    metamodel can learn: its training takes the log of the springback over the angle, and such a
+    row ended `train --from-journal` in a traceback (ValueError: log_ratio needs positive
+    springbacks)."""
+    cell_dir, u, measured = closed_cell(tmp_path, [1.0, -3.0, 1.1])
+    assert measured[1] > u[1]
+    shop = from_journals([cell_dir], weight=1, metamodel=Metamodel.load())
+    np.testing.assert_allclose(shop["springback"], (u - measured)[[0, 2]])
+    assert shop["record"]["rows"] == 2 and shop["record"]["left_out_no_springback"] == 1
 
 
 def test_folded_into_training_and_recorded_in_the_card(cell, tmp_path, fmu_path):
