@@ -17,8 +17,9 @@ import re
 from enum import StrEnum
 
 MAX_REASON_CHARS = 240
-#: 'quoted' or "quoted" text (also b'...'): where parsers echo the bytes they choked on
-_QUOTED = re.compile(r"""b?'[^']*'?|b?"[^"]*"?""")
+#: 'quoted' or "quoted" text (also b'...'): where parsers echo the bytes they choked on; a quote
+#: right after a letter or digit is an apostrophe (the wire's width), not a quote
+_QUOTED = re.compile(r"""(?<![^\W_])(?:b?'[^']*'?|b?"[^"]*"?)""")
 #: "(SomeError: detail)": a parser's exception with its detail; the type alone is kept
 _EXC_DETAIL = re.compile(r"\(([A-Z]\w*(?:Error|Exception|Warning|Exit))(?::.*)?\)")
 _UNPRINTABLE = re.compile(r"[^\x20-\x7e\u00a0-\u024f\u2026]")

@@ -106,6 +106,21 @@ def test_no_reject_reason_quotes_the_file(tmp_path):
     assert "MARK" not in records
 
 
+def test_a_reason_keeps_its_own_apostrophes_and_loses_what_is_quoted():
+    """An apostrophe in a word is not a quote: the geometry model's "the wire's width is never
+    seen whole ..." was cut to "the wire'…'" in the log, the journal and the error.json."""
+    from hairpin_watch.rejects import content_free
+
+    own = (
+        "x.stl: the wire's width is never seen whole (a scan from one side?); give the nominal "
+        "wire (--wire or --design) to measure it"
+    )
+    assert content_free(own) == own
+    assert content_free("bad value 'MARK-1' at line 2") == "bad value '…' at line 2"
+    assert content_free("token \"MARK-2\" and b'MARK-3'") == "token '…' and '…'"
+    assert content_free("can't read (ValueError: MARK-4)") == "can't read (ValueError)"
+
+
 def test_a_fifo_swapped_in_after_the_check_does_not_block(tmp_path):
     """open() uses O_NOFOLLOW | O_NONBLOCK and fstat re-checks: an entry that is a regular file
     when looked at and a FIFO or a symlink when opened is refused, and opening never waits."""
