@@ -23,7 +23,7 @@ from hairpin_watch.config import CONFIG_NAME, CellConfig, load_config
 from hairpin_watch.errors import UserError
 from hairpin_watch.journal import Journal
 from hairpin_watch.measure import Measurement, measure_file
-from hairpin_watch.parttypes import PartType, assign_by_shape, by_token, part_types
+from hairpin_watch.parttypes import PartType, assign_by_shape, by_token, part_types, wire_group
 from hairpin_watch.processor import Decision, ScanProcessor
 
 
@@ -75,14 +75,18 @@ class Parts:
         part = by_token(name, self.config.part_pattern, list(self.processors))
         if part is not None:
             return self.processors[part].decide(path, name, sha256)
-        measurement = self.measure(path)  # BadScan for a bad file
+        # measured with the first design's nominal wire (a scan from one side needs one); a
+        # design of another conductor measures the scan again with its own
+        first = next(iter(self.processors.values()))
+        measurement = first.measure(path)  # BadScan for a bad file
         part, _ = assign_by_shape(
             measurement.elements,
             {n: t.design.elements for n, t in self.types.items()},
             symmetric=self.config.control["symmetric_parts"],
             max_deviation_deg=float(self.config.control["max_deviation_deg"]),
         )
-        return self.processors[part].decide(path, name, sha256, measurement)
+        same_wire = wire_group(self.types[part].design.wire) == wire_group(first.design.wire)
+        return self.processors[part].decide(path, name, sha256, measurement if same_wire else None)
 
     def reload(self) -> tuple[list[ScanProcessor], str | None]:
         """Read ``cell.toml`` again: the processors of designs added (their run 0 is the

@@ -22,10 +22,12 @@ from hwkit import (
     REPO,
     SPATIAL,
     design_dict,
+    journal_rows,
     read_texts,
     rerun_verify,
     start_daemon,
     wait_for,
+    with_angles,
     write_part,
 )
 
@@ -108,6 +110,26 @@ def test_a_scan_goes_to_its_design_by_name_or_shape_and_none_or_two_are_rejected
     status = cell_status(cell)
     measured = {s["part"]: s["parts_measured"] for s in status["designs"]}
     assert measured == {"paper-3x60": 0, "pin-45-70": 1, "paper-twin": 1}
+
+
+def test_a_scan_from_one_side_whose_name_names_no_part_is_measured_and_matched(tmp_path):
+    """The realistic scanner sees the part from above only: the geometry model needs the nominal
+    wire for the dimension it never sees whole. A scan named for no part was measured without
+    one and rejected ("the wire's width is never seen whole"), so in a cell of several part
+    types every such scan was lost; it is measured with the cells' nominal wire now."""
+    from plant_fmu.cell import scan_bytes
+
+    cell = tmp_path / "cell"
+    create_cell(cell, [PAPER, SPATIAL], parts_per_run=2, name="two", overrides=QUIET)
+    wire = design_dict(PAPER)["wire"]
+    scan = cell / "inbox" / "scan-0001.stl"
+    part = with_angles(design_dict(PAPER)["elements"], (59.6, 59.7, 59.6))
+    scan.write_bytes(scan_bytes(part, wire, seed=3, profile="realistic"))
+    with Daemon(cell) as d:
+        out = d.process_file(scan)
+    assert (out.status, out.part) == ("accepted", "paper-3x60"), out.reason
+    measured = json.loads(journal_rows(cell)[0]["features"])
+    assert measured["deviation_deg"] == pytest.approx([-0.4, -0.3, -0.4], abs=0.05)
 
 
 def test_a_design_added_to_a_running_daemon_gets_its_run_0_without_a_restart(tmp_path):
