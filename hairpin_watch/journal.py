@@ -26,6 +26,7 @@ from typing import Any
 from hairpin_watch import backups
 from hairpin_watch.errors import UserError
 from hairpin_watch.faults import is_damage
+from hairpin_watch.rejects import DECIDED_BY_NAME
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS scans (
@@ -266,9 +267,14 @@ class Journal:
         self.db.executemany("UPDATE scans SET outlier = 1 WHERE id = ?", [(i,) for i in scan_ids])
 
     def first_by_sha(self, sha256: str) -> sqlite3.Row | None:
-        """The first non-duplicate row with this content (the one that had the effect)."""
+        """The first non-duplicate row with this content (the one that had the effect), a
+        reject of the file's name aside (:data:`~hairpin_watch.rejects.DECIDED_BY_NAME`: the
+        content under another name is decided again)."""
+        by_name = ", ".join(f"'{kind}'" for kind in DECIDED_BY_NAME)
         return self.db.execute(
-            "SELECT * FROM scans WHERE sha256 = ? AND status != 'duplicate' ORDER BY id LIMIT 1",
+            "SELECT * FROM scans WHERE sha256 = ? AND status != 'duplicate' AND NOT ("
+            f"status = 'rejected' AND coalesce(json_extract(features, '$.kind'), '') IN ({by_name})"
+            ") ORDER BY id LIMIT 1",
             (sha256,),
         ).fetchone()
 
@@ -338,6 +344,7 @@ class Journal:
         ).fetchall()
 
     def counts(self) -> dict[str, int]:
+        """Scans per status (accepted, rejected, duplicate), only those with any."""
         return {
             r[0]: r[1]
             for r in self.db.execute("SELECT status, COUNT(*) FROM scans GROUP BY status")
@@ -452,3 +459,8 @@ def row_json(row: sqlite3.Row | None, key: str) -> Any:
     if row is None or row[key] is None:
         return None
     return json.loads(row[key])
+
+
+def describe_counts(counts: dict[str, int], none: str = "none") -> str:
+    """:meth:`Journal.counts` as a user reads it: ``3 accepted, 2 rejected`` (``none`` for none)."""
+    return ", ".join(f"{n} {status}" for status, n in sorted(counts.items())) or none

@@ -17,8 +17,9 @@ import re
 from enum import StrEnum
 
 MAX_REASON_CHARS = 240
-#: 'quoted' or "quoted" text (also b'...'): where parsers echo the bytes they choked on
-_QUOTED = re.compile(r"""b?'[^']*'?|b?"[^"]*"?""")
+#: 'quoted' or "quoted" text (also b'...'): where parsers echo the bytes they choked on; a quote
+#: right after a letter or digit is an apostrophe (the wire's width), not a quote
+_QUOTED = re.compile(r"""(?<![^\W_])(?:b?'[^']*'?|b?"[^"]*"?)""")
 #: "(SomeError: detail)": a parser's exception with its detail; the type alone is kept
 _EXC_DETAIL = re.compile(r"\(([A-Z]\w*(?:Error|Exception|Warning|Exit))(?::.*)?\)")
 _UNPRINTABLE = re.compile(r"[^\x20-\x7e\u00a0-\u024f\u2026]")
@@ -40,6 +41,10 @@ class RejectKind(StrEnum):
     DUPLICATE = "duplicate"  # the same content as a scan rejected before
     INTERNAL_ERROR = "internal-error"  # a defect in hairpin-watch: traceback in the log
 
+
+#: rejects that are the file name's fault, not the content's: the same content under a corrected
+#: name (or once its run has a program) is decided again, not a duplicate of the reject
+DECIDED_BY_NAME = (RejectKind.UNKNOWN_RUN, RejectKind.AMBIGUOUS_PART)
 
 #: rejects whose file's geometry was read (the recording shows their mesh)
 GEOMETRY_READ = (RejectKind.UNREADABLE, RejectKind.ANOTHER_PART, RejectKind.IMPLAUSIBLE_DEVIATION)

@@ -71,6 +71,7 @@ def test_init_watch_once_status(tmp_path):
     assert status["controller"]["law"] == "kalman" and status["batch"] is None
     (cell / "inbox" / "waiting.stl").write_bytes(b"x")
     text = hw("status", cell).stdout
+    assert text.splitlines()[0] == "cell cell-a: part spatial-4bend, scans 1 accepted, 1 rejected"
     assert "latest program: run 0" in text and "1 of 2 part(s)" in text
     assert "controller: kalman" in text and "verdicts of run 0: 0 of 1 part(s) in tolerance" in text
     assert "one.stl: out of tolerance: BOP 1 -0.49" in text
@@ -97,6 +98,15 @@ def test_watch_refuses_programs_the_journal_does_not_know(tmp_path):
     (cell / "params" / "next.json").write_text("{}")
     done = hw("watch", cell, "--once", check=False)
     assert done.returncode == 2 and "journal does not know" in done.stderr
+
+
+def test_a_report_into_a_folder_that_is_not_there_names_the_users_path(tmp_path):
+    """The one line names the file the user asked for, not the temporary file beside it."""
+    cell = make_cell(tmp_path)
+    out = tmp_path / "no-such-folder" / "shift.html"
+    done = hw("report", cell, "--out", out, check=False)
+    assert done.returncode == 2 and not out.parent.exists()
+    assert done.stderr == f"hairpin-watch report: error: no such file or directory: {out}\n"
 
 
 def test_watch_refuses_a_changed_design(tmp_path):

@@ -11,10 +11,25 @@ import shutil
 import signal
 import sqlite3
 import subprocess
+from datetime import date
 from pathlib import Path
 
 import pytest
-from hwkit import DESIGNS, PAPER, PY, REPO, SPATIAL, design_dict, start_daemon, wait_for, write_part
+from hwkit import (
+    DESIGNS,
+    PAPER,
+    PY,
+    REPO,
+    SPATIAL,
+    design_dict,
+    journal_rows,
+    read_texts,
+    rerun_verify,
+    start_daemon,
+    wait_for,
+    with_angles,
+    write_part,
+)
 
 from hairpin_watch.cellfolder import add_design, cell_status, create_cell
 from hairpin_watch.daemon import Daemon
@@ -97,6 +112,26 @@ def test_a_scan_goes_to_its_design_by_name_or_shape_and_none_or_two_are_rejected
     assert measured == {"paper-3x60": 0, "pin-45-70": 1, "paper-twin": 1}
 
 
+def test_a_scan_from_one_side_whose_name_names_no_part_is_measured_and_matched(tmp_path):
+    """The realistic scanner sees the part from above only: the geometry model needs the nominal
+    wire for the dimension it never sees whole. A scan named for no part was measured without
+    one and rejected ("the wire's width is never seen whole"), so in a cell of several part
+    types every such scan was lost; it is measured with the cells' nominal wire now."""
+    from plant_fmu.cell import scan_bytes
+
+    cell = tmp_path / "cell"
+    create_cell(cell, [PAPER, SPATIAL], parts_per_run=2, name="two", overrides=QUIET)
+    wire = design_dict(PAPER)["wire"]
+    scan = cell / "inbox" / "scan-0001.stl"
+    part = with_angles(design_dict(PAPER)["elements"], (59.6, 59.7, 59.6))
+    scan.write_bytes(scan_bytes(part, wire, seed=3, profile="realistic"))
+    with Daemon(cell) as d:
+        out = d.process_file(scan)
+    assert (out.status, out.part) == ("accepted", "paper-3x60"), out.reason
+    measured = json.loads(journal_rows(cell)[0]["features"])
+    assert measured["deviation_deg"] == pytest.approx([-0.4, -0.3, -0.4], abs=0.05)
+
+
 def test_a_design_added_to_a_running_daemon_gets_its_run_0_without_a_restart(tmp_path):
     cell = tmp_path / "cell"
     create_cell(cell, PAPER, parts_per_run=2, name="grows", overrides=QUIET)
@@ -129,6 +164,26 @@ def test_a_design_added_to_a_running_daemon_gets_its_run_0_without_a_restart(tmp
     assert [d["part"] for d in cell_status(cell)["designs"]] == ["paper-3x60", "pin-45-70"]
     log = (cell / "hairpin-watch.log").read_text()
     assert "design pin-45-70 added" in log and "restart the daemon" not in log
+
+
+def test_each_part_type_keeps_its_own_recording_while_the_others_start(tmp_path):
+    """The second part type's recorder starts while the first's segment is open (marked, no
+    footer yet): it must not take that live segment for one a crash cut off. It did: rewrote it
+    with a footer and deleted the file the first went on writing into, so the first part type's
+    recording lost every event after its run 0."""
+    cell = tmp_path / "cell"
+    create_cell(cell, [PAPER, PIN], parts_per_run=2, name="two", overrides={})
+    scan = cell / "inbox" / "paper-3x60_a.stl"
+    with Daemon(cell, today=lambda: date(2026, 12, 25)) as d:
+        write_part(scan, (59.9, 59.8, 59.9), seed=1)
+        assert d.process_file(scan).status == "accepted"
+    first, second = (cell / "recordings" / f"{n}-2026-12-25.rrd" for n in ("two", "two-pin-45-70"))
+    assert sorted(p.name for p in first.parent.glob("*.rrd")) == sorted([first.name, second.name])
+    assert rerun_verify(first) is None and rerun_verify(second) is None
+    texts = read_texts([first])
+    assert any(t.startswith("run 0 of paper-3x60 issued") for t in texts)
+    assert any(t.startswith("accepted paper-3x60_a.stl") for t in texts)
+    assert any(t.startswith("run 0 of pin-45-70 issued") for t in read_texts([second]))
 
 
 def test_adding_a_design_of_a_part_the_cell_has_is_refused(tmp_path):
