@@ -24,7 +24,7 @@ from geometry.contour_coverage import Coverage, coverage
 from geometry.course import fill_gaps, in_line, on_course
 from geometry.curve import arc_length
 from geometry.cuts import Cuts
-from geometry.errors import ScanError
+from geometry.errors import NominalWireNeeded, ScanError
 from geometry.faces import MIN_POOLED, by_faces
 from geometry.keystone import (
     Distance,
@@ -421,9 +421,9 @@ def _reference(
             sizes.append(previous[dim])
         else:
             what = ("width", "height")[dim]
-            raise ScanError(
+            raise NominalWireNeeded(
                 f"{name}: the wire's {what} is never seen whole (a scan from one side?); "
-                "give the nominal wire (--wire or --design) to measure it"
+                "the nominal wire is needed to measure it"
             )
     pts = straight[c.sec]
     k = Keystones(fit.center, fit.theta, fit.shape, fit.rms, fit.inliers)

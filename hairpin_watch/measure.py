@@ -82,6 +82,8 @@ def measure_file(path: str | Path, wire: Mapping[str, float] | None = None) -> M
         analysis = analyze_file(path, wire=wire)
     except ScanError as exc:
         reason = str(exc).splitlines()[0] if str(exc) else "unusable scan"
+        # the geometry model names the file first; the reject names it already
+        reason = reason.removeprefix(f"{path.name}: ") or "unusable scan"
         raise BadScan(RejectKind.UNREADABLE, reason) from None
     except OSError as exc:  # the file cannot be read (permissions, I/O error, gone meanwhile)
         raise BadScan(

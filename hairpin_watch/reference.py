@@ -60,11 +60,18 @@ def design_from_cad(
 ) -> Design:
     """Analyze a CAD STL of the part into a Design (UserError / ScanError on a bad file)."""
     from geometry.analyze import analyze_file
+    from geometry.errors import NominalWireNeeded
 
     path = Path(path)
     if not path.is_file():
         raise UserError(f"design file not found: {path}")
-    analysis = analyze_file(path).to_dict()
+    try:
+        analysis = analyze_file(path).to_dict()
+    except NominalWireNeeded as exc:
+        raise UserError(
+            f"{exc}, and a design is measured off the whole part: give a CAD export, or a scan "
+            "seen from all around"
+        ) from None
     data = design_dict_from_analysis(analysis, name=path.stem, wire=wire, material=material)
     return design_from_dict(data, source=str(path))
 

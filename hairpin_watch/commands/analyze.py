@@ -39,6 +39,7 @@ def add_parser(subparsers) -> None:
 def run(args) -> int:
     from geometry.analyze import analyze_file
     from geometry.classify import element_table
+    from geometry.errors import NominalWireNeeded
     from hairpin_watch.design import load_design, wire_from_spec
 
     wire = None
@@ -46,6 +47,9 @@ def run(args) -> int:
         wire = wire_from_spec(args.wire)
     elif args.design:
         wire = load_design(args.design).wire
-    result = analyze_file(args.scan, reverse=args.reverse, wire=wire).to_dict()
+    try:
+        result = analyze_file(args.scan, reverse=args.reverse, wire=wire).to_dict()
+    except NominalWireNeeded as exc:
+        raise NominalWireNeeded(f"{exc}: give it with --wire WxHrR or --design FILE") from None
     print(json.dumps(result) if args.json else element_table(result))
     return 0

@@ -146,6 +146,26 @@ def test_design_from_a_cad_stl(tmp_path):
     np.testing.assert_allclose([op["die_radius_mm"] for op in run0["operations"]], 4.0, atol=0.25)
 
 
+def test_a_scan_from_one_side_asks_each_command_for_the_wire_its_own_way(tmp_path):
+    """The geometry model says a one-sided scan needs the nominal wire; analyze names its options
+    for it, init --design says a design is measured off the whole part: one line each, rc 2."""
+    from geometry import accuracy, artifacts, scanner
+
+    els, wire = accuracy.CASES["paper_3x60"]
+    s = artifacts.make_scan(els, wire, artifacts.ARTIFACTS["one-sided"], seed=7)
+    stl = scanner.write_scan(s.result, tmp_path / "one_side.stl")
+    done = hw("analyze", stl, check=False)
+    assert done.returncode == 2 and "Traceback" not in done.stderr
+    assert "never seen whole" in done.stderr and "--wire WxHrR or --design FILE" in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1
+    done = hw("init", tmp_path / "cell", "--design", stl, check=False)
+    assert done.returncode == 2 and "Traceback" not in done.stderr
+    assert "a design is measured off the whole part" in done.stderr and "--wire" not in done.stderr
+    assert not (tmp_path / "cell").exists()
+    wire_arg = "{width_mm}x{height_mm}r{edge_radius_mm}".format(**wire)
+    assert "never seen" not in hw("analyze", stl, "--wire", wire_arg).stdout
+
+
 def test_samples_cell_toml_and_systemd_unit(tmp_path):
     shutil.copytree(REPO / "samples" / "designs", tmp_path / "designs")
     shutil.copy(REPO / "samples" / "cell.toml", tmp_path / "cell.toml")

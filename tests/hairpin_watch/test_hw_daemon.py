@@ -152,6 +152,9 @@ def test_each_bad_file_is_rejected_with_its_reason_and_good_ones_pass(tmp_path):
     assert "implausible deviation: BOP 2" in outcomes["crazy.stl"].reason
     assert "limit 10" in outcomes["crazy.stl"].reason
     assert "run 9" in outcomes["part-run-000009.stl"].reason
+    # the reject names the file; its reason does not name it again (was "x.stl: x.stl: ...")
+    for name in ("truncated.stl", "garbage.ply"):
+        assert name not in outcomes[name].reason and outcomes[name].reason, outcomes[name].reason
     assert not any(inbox.iterdir())
     rows = {r["name"]: r for r in journal_rows(cell)}
     for name in expected:

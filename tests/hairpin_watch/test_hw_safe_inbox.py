@@ -112,8 +112,8 @@ def test_a_reason_keeps_its_own_apostrophes_and_loses_what_is_quoted():
     from hairpin_watch.rejects import content_free
 
     own = (
-        "x.stl: the wire's width is never seen whole (a scan from one side?); give the nominal "
-        "wire (--wire or --design) to measure it"
+        "x.stl: the wire's width is never seen whole (a scan from one side?); the nominal wire "
+        "is needed to measure it"
     )
     assert content_free(own) == own
     assert content_free("bad value 'MARK-1' at line 2") == "bad value '…' at line 2"
