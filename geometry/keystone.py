@@ -14,12 +14,13 @@ The center is the mid-width, mid-height point of the section as bent: this is th
 A station's shape is the array (n_sec, 4) float ``(hw, hh, tx, ty)`` (mm, mm, 1, 1).
 
 :func:`fit_keystones` is a robust (Tukey) Gauss-Newton on the signed distance of the points to
-their station's keystone, for pose (center (2) mm, angle theta rad) and shape at once, all
-stations in one batch, with a weak Gaussian prior on the shape around a reference (the straights'
-section, or the nominal wire): a side seen by hundreds of points outweighs the prior by far, a
-side never seen is set by it. The prior's two half sizes share a common offset (a stripped or
-thicker coating moves all four sides), so a station that sees its height but one flank only
-still places its mid-width right. :func:`coverage` says how much of each contour was seen.
+their station's keystone (:mod:`geometry.contour`), for pose (center (2) mm, angle theta rad)
+and shape at once, all stations in one batch, with a weak Gaussian prior on the shape around a
+reference (the straights' section, or the nominal wire): a side seen by hundreds of points
+outweighs the prior by far, a side never seen is set by it. The prior's two half sizes share a
+common offset (a stripped or thicker coating moves all four sides), so a station that sees its
+height but one flank only still places its mid-width right. :func:`coverage` says how much of
+each contour was seen.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from geometry import rows
+from geometry.contour import Distance, inner_vertices, keystone_distance
 from geometry.halves import Half, in_halves
 
 #: the prior, as standard deviations (mm for the sizes, 1 for the tapers): a common offset of
@@ -47,8 +49,6 @@ SIDE_SEEN = 0.5
 #: the points on a face must spread this far along it (variance, mm^2) to give its own tilt
 FACE_SPREAD_MM2 = 0.02
 
-_CORNERS = ((0, 1), (1, 2), (2, 3), (3, 0))  # corner k joins edge k and edge k + 1 (CCW)
-
 
 @dataclass
 class Keystones:
@@ -60,141 +60,6 @@ class Keystones:
     shape: np.ndarray
     rms: np.ndarray
     inliers: np.ndarray
-
-
-def _edges(shape: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The four edge lines of shapes (k, 4): a x + b y = c with unit (a, b) -> (a (k, 4),
-    b (k, 4), c (k, 4)); edge 0 right, 1 top, 2 left, 3 bottom (counter-clockwise)."""
-    hw, hh, tx, ty = shape.T
-    ny, nx = np.sqrt(1.0 + ty * ty), np.sqrt(1.0 + tx * tx)
-    one = np.ones_like(hw)
-    a = np.stack([one / ny, tx / nx, -one / ny, tx / nx], axis=1)
-    b = np.stack([ty / ny, one / nx, ty / ny, -one / nx], axis=1)
-    c = np.stack([hw / ny, hh / nx, hw / ny, hh / nx], axis=1)
-    return a, b, c
-
-
-def inner_vertices(shape: np.ndarray, r: float | np.ndarray) -> np.ndarray:
-    """Corner circles' centres (k, 4, 2) mm of shapes (k, 4): the inner lines (moved in by r,
-    mm, one or (k,)) meet there; corner 0 top right, 1 top left, 2 bottom left, 3 bottom right."""
-    a, b, c = _edges(shape)
-    c = c - np.reshape(r, (-1, 1))
-    out = np.empty((len(shape), 4, 2))
-    for k, (i, j) in enumerate(_CORNERS):
-        det = a[:, i] * b[:, j] - a[:, j] * b[:, i]
-        out[:, k, 0] = (c[:, i] * b[:, j] - c[:, j] * b[:, i]) / det
-        out[:, k, 1] = (a[:, i] * c[:, j] - a[:, j] * c[:, i]) / det
-    return out
-
-
-def _vertex_jacobian(shape: np.ndarray, r: float) -> np.ndarray:
-    """d(inner vertices)/d(shape, r): (k, 4 corners, 2, 5) by central differences (the ten
-    shifted shapes in one batch: rows 2 p k.. the lower, (2 p + 1) k.. the upper of p)."""
-    step, k = 1e-6, len(shape)
-    shifted = np.tile(shape, (10, 1))
-    radius = np.full(10 * k, float(r))
-    for p in range(4):
-        shifted[2 * p * k : (2 * p + 1) * k, p] -= step
-        shifted[(2 * p + 1) * k : (2 * p + 2) * k, p] += step
-    radius[8 * k : 9 * k], radius[9 * k :] = r - step, r + step
-    v = inner_vertices(shifted, radius).reshape(5, 2, k, 4, 2)
-    return np.moveaxis((v[:, 1] - v[:, 0]) / (2 * step), 0, -1)
-
-
-@dataclass
-class Distance:
-    """The signed distance (outside > 0) of points to their keystone and what the fit needs:
-    sd (m,) mm, grad (m, 2) unit outward normal, jac (m, 5) d sd / d (hw, hh, tx, ty, r) (or
-    None), feature (m,) int (0-3 on an edge's flat, 4-7 on corner k - 4's arc) and along (m,)
-    in [0, 1], the position along that feature (counter-clockwise)."""
-
-    sd: np.ndarray
-    grad: np.ndarray
-    jac: np.ndarray | None
-    feature: np.ndarray
-    along: np.ndarray
-
-
-def keystone_distance(
-    q: np.ndarray,
-    shape: np.ndarray,
-    sec: np.ndarray,
-    r: float,
-    jacobian: bool = True,
-    positions: bool = True,
-) -> Distance:
-    """Signed distance of points q (m, 2) mm, in their stations' frames, to their stations'
-    keystones (shape (n_sec, 4); sec (m,) int the station of each point; edge radius r mm).
-
-    Exact for the rounded quadrilateral: the nearest edge line of the inner quadrilateral, or
-    its vertex where the foot falls beyond the edge's ends, minus r. The two flanks (and the two
-    flats) mirror each other, so the nearer of each pair is found from |x| (|y|).
-    """
-    hw, hh, tx, ty = np.take(np.ascontiguousarray(shape.T), sec, axis=1)
-    x, y = q[:, 0], q[:, 1]
-    ny, nx = np.sqrt(1.0 + ty * ty), np.sqrt(1.0 + tx * tx)
-    inv_ny, inv_nx, right, top = 1.0 / ny, 1.0 / nx, x >= 0.0, y >= 0.0  # (-1 / n = -(1 / n))
-    f_flank = (np.abs(x) + ty * y - hw) / ny
-    f_flat = (tx * x + np.abs(y) - hh) / nx
-    flank = f_flank >= f_flat
-    fe = np.where(flank, f_flank, f_flat)  # signed distance to the nearest side's line
-    # 0 right, 1 top, 2 left, 3 bottom
-    edge = np.where(flank, np.where(right, 0, 2), np.where(top, 1, 3))
-    n_edge = np.empty((len(q), 2))
-    n_edge[:, 0] = np.where(flank, np.where(right, inv_ny, -inv_ny), tx / nx)
-    n_edge[:, 1] = np.where(flank, ty / ny, np.where(top, inv_nx, -inv_nx))
-    verts, table = _edge_table(shape, r)
-    row = rows.take(table, 4 * sec + edge)  # edge k runs from corner k - 1 to corner k
-    tau = ((x - row[:, 0]) * row[:, 2] + (y - row[:, 1]) * row[:, 3]) / (length := row[:, 4])
-    before, beyond = tau < 0.0, tau > length
-    corner = np.where(before, (edge + 3) & 3, edge)
-    in_corner = before | beyond
-    ic = np.flatnonzero(in_corner)
-    at = 4 * np.take(sec, ic) + np.take(corner, ic)  # the points' corners
-    d = rows.take(q, ic) - rows.take(verts, at)
-    dn = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-12)
-    grad_ic = d / dn[:, None]
-    grad, sd = n_edge.copy(), fe.copy()
-    grad[ic], sd[ic] = grad_ic, dn - r
-    jac = None
-    if jacobian:
-        jac = np.zeros((5, len(q))).T  # (columns contiguous: the fit takes them as rows)
-        jac[:, 0] = np.where(flank, -inv_ny, 0.0)
-        jac[:, 1] = np.where(flank, 0.0, -inv_nx)
-        jac[:, 2] = np.where(flank, 0.0, x / nx - fe * tx / (nx * nx))
-        jac[:, 3] = np.where(flank, y / ny - fe * ty / (ny * ny), 0.0)
-        if len(ic):  # -grad . d(vertex) / d(shape, r), and -1 for r itself
-            dv = rows.take(_vertex_jacobian(shape, r).reshape(-1, 2, 5), at)
-            jac[ic] = -np.einsum("kj,kjp->kp", grad_ic, dv)
-            jac[ic, 4] -= 1.0
-    if not positions:  # a Gauss-Newton step needs none
-        return Distance(sd, grad, jac, np.zeros(0, int), np.zeros(0))
-    along = np.where(in_corner, _corner_along(grad, n_edge, before), tau / length)
-    feature = np.where(in_corner, 4 + corner, edge)
-    return Distance(sd, grad, jac, feature, np.clip(along, 0.0, 1.0))
-
-
-def _edge_table(shape: np.ndarray, r: float) -> tuple[np.ndarray, np.ndarray]:
-    """Of shapes (n, 4): the inner corners (4 n, 2) mm (row 4 station + corner), and per edge
-    (row 4 station + edge; edge k runs from corner k - 1 to corner k) its start, its vector to
-    its end (mm) and its length (mm, at least 1e-12), (4 n, 5)."""
-    verts = inner_vertices(shape, r)
-    starts = np.roll(verts, 1, axis=1).reshape(-1, 2)
-    edges = verts.reshape(-1, 2) - starts
-    table = np.empty((len(starts), 5))
-    table[:, :2], table[:, 2:4] = starts, edges
-    table[:, 4] = np.maximum(np.hypot(*edges.T), 1e-12)
-    return verts.reshape(-1, 2), table
-
-
-def _corner_along(grad: np.ndarray, n_edge: np.ndarray, before: np.ndarray) -> np.ndarray:
-    """Position (0..1) on a corner arc from the direction grad (m, 2): the arc turns by about
-    90 deg from the normal of its first edge (the foot's edge when it lies beyond that edge's
-    end, else the edge after: then the normal is the arc's end)."""
-    cross = n_edge[:, 0] * grad[:, 1] - n_edge[:, 1] * grad[:, 0]
-    dot = n_edge[:, 0] * grad[:, 0] + n_edge[:, 1] * grad[:, 1]
-    turn = np.arctan2(np.abs(cross), dot) / (0.5 * np.pi)
-    return np.where(before, 1.0 - turn, turn)
 
 
 def frame_points(
