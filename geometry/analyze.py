@@ -421,7 +421,7 @@ def _plausible(cl: WireCenterline, name: str, points: np.ndarray) -> None:
     from scipy.spatial import cKDTree
 
     dist, _ = cKDTree(cl.points_mm).query(
-        points[::4], k=1, distance_upper_bound=np.hypot(hw, hh) + 1.0
+        points[::4], k=1, distance_upper_bound=np.hypot(hw, hh) + 1.0, workers=2
     )
     along = float(np.mean(np.isfinite(dist)))
     if along < MIN_COVERAGE:

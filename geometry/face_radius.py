@@ -183,10 +183,13 @@ def near(points: np.ndarray, center: np.ndarray, radius_mm: float) -> np.ndarray
     what it kept."""
     pts = np.asarray(points)
     c = np.asarray(center, pts.dtype)
-    sub = pts[np.flatnonzero(np.abs(pts[:, 0] - c[0]) < radius_mm)]
+    sub = np.take(pts, np.flatnonzero(np.abs(pts[:, 0] - c[0]) < radius_mm), axis=0)
     box = (np.abs(sub[:, 1] - c[1]) < radius_mm) & (np.abs(sub[:, 2] - c[2]) < radius_mm)
-    sub = np.asarray(sub[box], float)
-    return sub[np.sum((sub - center) ** 2, axis=1) < radius_mm**2]
+    sub = np.asarray(np.compress(box, sub, axis=0), float)
+    d = sub - center  # the sphere's sum as np.sum(d ** 2, axis=1) adds it, column by column
+    return np.compress(
+        (d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]) + d[:, 2] * d[:, 2] < radius_mm**2, sub, axis=0
+    )
 
 
 #: width of the bins of the edge arcs by the angle about their centers in the section, deg

@@ -67,9 +67,11 @@ def frame_points(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Points uv (m, 2) mm in their sections' planes -> (q (m, 2) mm in the stations' frames,
     cos (m,), sin (m,) of their theta)."""
-    cs, sn = np.cos(theta)[sec], np.sin(theta)[sec]
+    cs, sn = np.take(np.cos(theta), sec), np.take(np.sin(theta), sec)
     d = uv - rows.take(center, sec)
-    return np.stack([cs * d[:, 0] + sn * d[:, 1], -sn * d[:, 0] + cs * d[:, 1]], axis=1), cs, sn
+    q = np.empty_like(d)
+    q[:, 0], q[:, 1] = cs * d[:, 0] + sn * d[:, 1], -sn * d[:, 0] + cs * d[:, 1]
+    return q, cs, sn
 
 
 def prior_precision(taper_sd: np.ndarray) -> np.ndarray:
