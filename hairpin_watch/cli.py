@@ -15,7 +15,7 @@ import argparse
 import importlib
 import sys
 
-from hairpin_watch import __version__
+from hairpin_watch import __version__, allocator
 from hairpin_watch.errors import user_error_types
 
 #: Subcommand modules in the order ``--help`` lists them.
@@ -57,6 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    allocator.hold_heap()  # before the first large array: see hairpin_watch.allocator
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
