@@ -10,7 +10,8 @@ ceiling from the start and a trim threshold of 128 MiB the arrays come from the 
 there. On the speed benchmark's scans (181k-triangle STL, 1 M-point PLY; loaded 2-core VM, three
 alternated rounds) a fresh process's first analysis has half the page faults (about 30k -> 16k)
 and half the system time (0.13 -> 0.06 s), a warm one a tenth of the faults (9k -> 0.5k) and
-0.01 s of system time instead of 0.02 to 0.05 s.
+0.01 s of system time instead of 0.02 to 0.05 s; at a load of 3 the first analysis's wall
+time STL 0.92 -> 0.73 s, PLY 0.88 -> 0.63 s.
 """
 
 from __future__ import annotations
