@@ -1,6 +1,6 @@
 """How much of each station's keystone contour the scan saw, and which of its sides and corners.
 
-The contour (:mod:`geometry.keystone`: four flats and four corner arcs of the part's edge radius)
+The contour (:mod:`geometry.contour`: four flats and four corner arcs of the part's edge radius)
 is cut into COVERAGE_BINS bins of equal length; a station's coverage is the share of them that
 hold inlier points. A side counts as seen when SIDE_SEEN of its SIDE_BINS bins hold points, a
 corner's arc when that share of its CORNER_BINS does. The passes (:mod:`geometry.passes`) keep a
@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from geometry.keystone import Distance, inner_vertices
+from geometry.contour import Distance, inner_vertices
 
 #: contour bins for the coverage (and per side, for the sides seen)
 COVERAGE_BINS = 32

@@ -11,15 +11,9 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
+from geometry.contour import inner_vertices, keystone_distance
 from geometry.contour_coverage import coverage
-from geometry.keystone import (
-    Keystones,
-    fit_keystones,
-    frame_points,
-    inner_vertices,
-    keystone_distance,
-    taper_sd,
-)
+from geometry.keystone import Keystones, fit_keystones, frame_points, taper_sd
 from geometry.section import rr_distance
 from geometry.wire import rounded_rectangle
 
