@@ -5,11 +5,11 @@ beyond the curvature segmentation's bend edges, and clear of the rebuilt leg end
 bend's fillet and so its tangent points; then the lines are fitted again on the whole straight
 between the tangent points (less TANGENT_MARGIN_MM) and the fillets once more.
 
-- Bend angle: the spatial angle between the regression lines of its two bounding straights
-  (in the bend plane, so a U reads 180 deg; each line through its registration seams' steps:
-  :mod:`geometry.seams`); the curvature integral (the turning of the smoothed tangent across
-  the bend) is kept as a consistency check. angle_se_deg: its standard error, the two lines'
-  direction errors in the bend plane (:func:`geometry.seams.direction_cov`).
+- Bend angle: the spatial angle between the lines of its two bounding straights (in the bend
+  plane, so a U reads 180 deg; each line through its seams' steps, :mod:`geometry.seams`, its
+  direction off its flat faces too, :mod:`geometry.surface_line`); the curvature integral is
+  kept as a consistency check. angle_se_deg: its standard error, the two lines' direction
+  errors in the bend plane (:func:`geometry.seams.direction_cov`, surface_line's).
 - Bend radius: the bend's samples projected to the plane of the two lines (for parallel legs:
   the arc's regression plane); a fillet (line - circular arc - line, tangent to both lines) is
   fitted for its one free parameter, parameterized by its tangent point on the first line.
@@ -43,6 +43,7 @@ from geometry.errors import ScanError
 from geometry.face_radius import radius_keys, tangent_points
 from geometry.seams import angle_se_rad, straight_line
 from geometry.segment import Region
+from geometry.surface_line import face_line
 from geometry.torsion_ramp import torsion_ramp
 
 FIT_MARGIN_MM = 0.6  # beyond the curvature-threshold edge of a bend
@@ -394,6 +395,9 @@ def elements(
         for k, r in enumerate(bends)
     ]
     lines = _refit_lines(cl, lines, bend_info)
+    if points is not None:  # the straights' flat faces too (geometry.surface_line)
+        for j, ln in enumerate(lines):
+            ln.direction, ln.direction_cov = face_line(cl, ln, points, (j > 0, j < len(bends)))
     bend_info = [
         _second_round(cl, r, lines[k], lines[k + 1], bend_info[k], points, seams)
         for k, r in enumerate(bends)
