@@ -30,7 +30,6 @@ from typing import Protocol
 import numpy as np
 
 from geometry.centerline import WireCenterline
-from geometry.face_radius import near
 from geometry.seams import MAX_STEPS, MIN_SIDE_MM, MIN_STEP_MM, STEP_GAIN
 
 #: left out next to a bend's tangent-side end of the line: the keystone's blend into the
@@ -87,7 +86,8 @@ def face_tilt(
     rel = points_mm - center
     s = rel @ direction
     lo, hi = s_range_mm
-    keep = (s >= lo) & (s <= hi)
+    keep = np.flatnonzero((s >= lo) & (s <= hi))
+    keep = keep[np.argsort(s[keep])]  # in order along the line: each face's points too
     rel, s = rel[keep], s[keep]
     uv = np.stack([rel @ a_w, rel @ a_h], 1)
     tilt, var, faces = np.zeros(2), np.full(2, np.inf), np.zeros(2, int)
@@ -159,7 +159,8 @@ def _joint(
     dof = len(y) - x.shape[1]
     if dof < 10 * x.shape[1]:
         return None
-    coef = np.linalg.lstsq(x, y, rcond=None)[0]
+    # normal equations: a few columns, offsets and s centred (a cloud's face: 10^4 to 10^5 rows)
+    coef = np.linalg.solve(x.T @ x, x.T @ y)
     return coef, y - x @ coef, owner, x, dof
 
 
@@ -173,10 +174,9 @@ def _slope_variance(x: np.ndarray, res: np.ndarray, dof: int, s: np.ndarray) -> 
     as they lie along the straight (s (m,) mm): the larger of the independent points' and the
     slices' (CLUSTER_MM along s: a seam's ramp, a blend, a mesh's rows make neighbouring
     residuals share their sign, which a variance of independent points does not see)."""
-    xtx = x.T @ x
     unit = np.zeros(x.shape[1])
     unit[0] = 1.0
-    slope_w = np.linalg.solve(xtx, x.T)[0]  # (m,): the slope's weights on the targets
+    slope_w = x @ np.linalg.solve(x.T @ x, unit)  # (m,): the slope's weights on the targets
     plain = float(slope_w @ slope_w) * float(res @ res) / max(dof, 1)
     block = np.floor((s - s.min()) / CLUSTER_MM).astype(int)
     sums = np.bincount(block, weights=slope_w * res)
@@ -187,7 +187,7 @@ def _slope_variance(x: np.ndarray, res: np.ndarray, dof: int, s: np.ndarray) -> 
 
 
 def _face_steps(s: np.ndarray, q: np.ndarray, t: np.ndarray, sigma: float) -> list[float]:
-    """Where along a face (its points s (m,) mm along, q (m,) its offset less the shared
+    """Where along a face (its points s (m,) mm along, in order, q (m,) its offset less the shared
     slope's, t (m,) across) a seam steps it: up to MAX_STEPS places (mm), each kept where it
     lowers the sum of squares by FACE_STEP_GAIN noise variances (sigma mm) and is MIN_STEP_MM
     or more, MIN_SIDE_MM or more from the face's ends; candidates every STEP_GRID_MM. A
@@ -195,8 +195,6 @@ def _face_steps(s: np.ndarray, q: np.ndarray, t: np.ndarray, sigma: float) -> li
     along s (no (candidates, m) matrix: a cloud's face has tens of thousands of points)."""
     if len(s) < MIN_FACE_POINTS:
         return []
-    order = np.argsort(s)
-    s, q, t = s[order], q[order], t[order]
     grid = np.arange(s[0] + MIN_SIDE_MM, s[-1] - MIN_SIDE_MM, STEP_GRID_MM)
     if len(grid) == 0:
         return []
@@ -207,8 +205,8 @@ def _face_steps(s: np.ndarray, q: np.ndarray, t: np.ndarray, sigma: float) -> li
         qb, _ = np.linalg.qr(basis)
         r = q - qb @ (qb.T @ q)
         # suffix sums at the candidates: of the residuals, of the basis, of the count
-        past_r = _suffix(r)[first]
-        past_q = _suffix(qb)[first]  # (k, p)
+        past_r = _past(r, first)
+        past_q = _past(qb, first)  # (k, p)
         norm2 = np.maximum((len(s) - first) - np.sum(past_q * past_q, 1), 1e-12)
         gain = past_r * past_r / norm2 / (sigma * sigma)
         k = int(np.argmax(gain))
@@ -220,11 +218,11 @@ def _face_steps(s: np.ndarray, q: np.ndarray, t: np.ndarray, sigma: float) -> li
     return places
 
 
-def _suffix(values: np.ndarray) -> np.ndarray:
-    """Suffix sums of values (m,) or (m, p) along axis 0, with a zero row appended: row i the
-    sum of rows i.. (m + 1 rows)."""
-    total = np.cumsum(values[::-1], axis=0)[::-1]
-    return np.concatenate([total, np.zeros((1, *values.shape[1:]))])
+def _past(values: np.ndarray, first: np.ndarray) -> np.ndarray:
+    """The sums of values (m,) or (m, p) over rows first[k].. to the end, (k,) or (k, p);
+    first (k,) int in 1..m."""
+    before = np.cumsum(values, axis=0)[first - 1]
+    return np.sum(values, axis=0) - before
 
 
 def tilted(direction: np.ndarray, a_w: np.ndarray, tilt: np.ndarray) -> np.ndarray:
@@ -291,11 +289,23 @@ def face_line(
     hi = float(along.max()) - (BLEND_MM if at_bend[1] else 0.0)
     if hi - lo < MIN_FACE_MM:
         return d, line.direction_cov
-    mid = c + 0.5 * (lo + hi) * d
-    share = near(points_mm, mid, 0.5 * (hi - lo) + math.hypot(cl.width_mm, cl.height_mm))
+    share = _box(points_mm, c + lo * d, c + hi * d, math.hypot(cl.width_mm, cl.height_mm))
     # the stations' width axes, one sign (a quarter turn is no straight's)
     a_w = cl.a_w[sel]
     axis = np.mean(a_w * np.sign(a_w @ a_w[0])[:, None], axis=0)
     half = (0.5 * cl.width_mm, 0.5 * cl.height_mm)
     faces = face_tilt(share, c, d, axis, half, cl.edge_radius_mm, (lo, hi))
     return surface_direction(d, line.direction_cov, axis, faces)
+
+
+def _box(points: np.ndarray, p0: np.ndarray, p1: np.ndarray, reach_mm: float) -> np.ndarray:
+    """The points (n, 3) mm (float32 or float64) in the axis-aligned box of the segment p0..p1
+    (3,) mm grown by reach_mm, as float64 (k, 3): a straight's share of a scan at full density
+    without a float64 copy of the whole, one coordinate at a time (the box's narrowest first)."""
+    lo = np.minimum(p0, p1) - reach_mm
+    hi = np.maximum(p0, p1) + reach_mm
+    sub = np.asarray(points)
+    for k in np.argsort(hi - lo):
+        col = sub[:, k]
+        sub = sub[np.flatnonzero((col >= lo[k]) & (col <= hi[k]))]
+    return np.asarray(sub, float)
