@@ -6,8 +6,8 @@ bend's fillet and so its tangent points; then the lines are fitted again on the 
 between the tangent points (less TANGENT_MARGIN_MM) and the fillets once more.
 
 - Bend angle: the spatial angle between the lines of its two bounding straights (in the bend
-  plane, so a U reads 180 deg; each line through its seams' steps, :mod:`geometry.seams`, its
-  direction off its flat faces too, :mod:`geometry.surface_line`); the curvature integral is
+  plane, so a U reads 180 deg; each line through its seams' steps, :mod:`geometry.seams`, a
+  cloud's off its flat faces too, :mod:`geometry.surface_line`); the curvature integral is
   kept as a consistency check. angle_se_deg: its standard error, the two lines' direction
   errors in the bend plane (:func:`geometry.seams.direction_cov`, surface_line's).
 - Bend radius: the bend's samples projected to the plane of the two lines (for parallel legs:
@@ -395,7 +395,7 @@ def elements(
         for k, r in enumerate(bends)
     ]
     lines = _refit_lines(cl, lines, bend_info)
-    if points is not None:  # the straights' flat faces too (geometry.surface_line)
+    if points is not None and not seams:  # a cloud's straights' faces (geometry.surface_line)
         for j, ln in enumerate(lines):
             ln.direction, ln.direction_cov = face_line(cl, ln, points, (j > 0, j < len(bends)))
     bend_info = [

@@ -12,13 +12,14 @@ back, BLEND_MM) and the faces' rounded edges are left out.
 :func:`face_tilt` gives the tilt and its variance per axis; :func:`surface_direction` the
 straight's direction, per axis the inverse-variance mean of the station line's reading and the
 faces', its standard error the same weights' mean of the two (both are made of the same surface
-points: on the 3-D part's straights (independent scan generators, realistic profile, 24 scans
-each of mesh and cloud) their errors correlate by 0.7, and both carry the seams neither finds
-and the views' small turns). A cloud's faces pin a 20 mm straight about twice as well as its
-station line (median se 0.0013 against 0.0023 deg per axis) and its angles' rms falls from
-0.0048 to 0.0035 deg; a mesh's flat faces have few vertices (60 per mm on the 5.00 x 2.00
-wire's wide face), no more than its stations see, and its angles stay where they were (rms
-0.0080 against 0.0081 deg).
+points: on the 3-D part's straights their errors correlate by 0.7, and both carry the seams
+neither finds and the views' small turns). Clouds only (:func:`geometry.features.elements`): a
+cloud's faces pin a 20 mm straight better than its station line (median se per axis 0.0013
+against 0.0023 deg), a mesh's flat faces have few vertices (60 per mm on the 5.00 x 2.00 wire's
+wide face), no more than its stations see. Independent scan generators, realistic profile, 30
+seeds (`benchmarks/geometry_sweep.py --seeds 30`, with and without --cloud): with the faces the
+3-D part's clouds read their angles 0.0032 deg rms (station lines: 0.0046), meshes 0.0081
+(0.0082) and their worst no better (0.0339, 0.0337), their lengths a little worse.
 """
 
 from __future__ import annotations
@@ -42,6 +43,9 @@ FACE_TOL_MM = 0.15
 FACE_BAND_MM = 0.05
 #: and this far inside the edges' fillets (their start off the face), mm
 EDGE_CLEAR_MM = 0.25
+#: the most a straight's stations' width axes may turn about it for its faces to be fitted, deg
+#: (one-sided stations wobble by up to 3 deg; a torsion inside turns them by tens of degrees)
+MAX_ROLL_DEG = 10.0
 #: the fewest points a face takes part with, and its shortest run along the straight, mm
 MIN_FACE_POINTS = 200
 MIN_FACE_MM = 4.0
@@ -290,9 +294,12 @@ def face_line(
     if hi - lo < MIN_FACE_MM:
         return d, line.direction_cov
     share = _box(points_mm, c + lo * d, c + hi * d, math.hypot(cl.width_mm, cl.height_mm))
-    # the stations' width axes, one sign (a quarter turn is no straight's)
+    # the stations' width axes, one sign; a straight with a torsion in it has no fixed faces
     a_w = cl.a_w[sel]
     axis = np.mean(a_w * np.sign(a_w @ a_w[0])[:, None], axis=0)
+    axis /= np.linalg.norm(axis)
+    if np.min(np.abs(a_w @ axis)) < math.cos(math.radians(MAX_ROLL_DEG)):
+        return d, line.direction_cov
     half = (0.5 * cl.width_mm, 0.5 * cl.height_mm)
     faces = face_tilt(share, c, d, axis, half, cl.edge_radius_mm, (lo, hi))
     return surface_direction(d, line.direction_cov, axis, faces)
