@@ -42,6 +42,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from geometry.frames import perpendicular_pair
+
 if TYPE_CHECKING:
     from geometry.face_radius import AxisFit
 
@@ -190,9 +192,7 @@ def _directions(n: int) -> np.ndarray:
 def _about(w: np.ndarray, spacing: float) -> np.ndarray:
     """A REFINE x REFINE grid (REFINE^2, 3) of unit directions about w (3,) unit, spanning
     +-spacing rad in its tangent plane."""
-    e1 = np.cross(w, [1.0, 0.0, 0.0] if abs(w[0]) < 0.9 else [0.0, 1.0, 0.0])
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(w, e1)
+    e1, e2 = perpendicular_pair(w)
     a, b = np.meshgrid(*(2 * [np.linspace(-spacing, spacing, REFINE)]))
     out = w + a.reshape(-1, 1) * e1 + b.reshape(-1, 1) * e2
     return out / np.linalg.norm(out, axis=1)[:, None]

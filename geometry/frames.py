@@ -17,6 +17,14 @@ def unit(v: np.ndarray) -> np.ndarray:
     return np.divide(v, n, out=np.zeros_like(v), where=n > 0)
 
 
+def perpendicular_pair(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors (3,) across the unit vector d (3,), (e1, e2 = d x e1): any pair, e1 made
+    from whichever of the x and y axes lies farther from d."""
+    e1 = np.cross(d, [1.0, 0.0, 0.0] if abs(d[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    return e1, np.cross(d, e1)
+
+
 def rotation_matrices(axis: npt.ArrayLike, angles_rad: npt.ArrayLike) -> np.ndarray:
     """Rodrigues rotations about one unit axis (3,) by angles (k,) -> (k, 3, 3); R @ v rotates v."""
     axis = unit(np.asarray(axis, dtype=float))

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from geometry.elements import fit_line_robust, line_weights
+from geometry.frames import perpendicular_pair
 
 #: at most this many seams along one straight (three views: two changes of view on a face)
 MAX_STEPS = 2
@@ -109,9 +110,7 @@ def unstepped(
     steps' places along the line (k,) mm (from center)."""
     rel = points_mm - center
     s = rel @ direction
-    e1 = np.cross(direction, [1.0, 0.0, 0.0] if abs(direction[0]) < 0.9 else [0.0, 1.0, 0.0])
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(direction, e1)
+    e1, e2 = perpendicular_pair(direction)
     order = np.argsort(s)
     off = np.stack([rel @ e1, rel @ e2], 1)
     steps = np.zeros((len(s), 2))

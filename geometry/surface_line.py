@@ -60,6 +60,14 @@ CLUSTER_MM = 2.0
 STEP_GRID_MM = 0.25
 
 
+def _across(direction: np.ndarray, a_w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The section's width axis a_w (3,) made a unit normal to the unit direction (3,), and its
+    height axis a_h = direction x a_w."""
+    a_w = a_w - (a_w @ direction) * direction
+    a_w /= np.linalg.norm(a_w)
+    return a_w, np.cross(direction, a_w)
+
+
 @dataclass(frozen=True)
 class FaceTilt:
     """The tilt of a straight's axis off its faces: tilt (2,) rad toward (a_w, a_h), var (2,)
@@ -84,9 +92,7 @@ def face_tilt(
     flat faces are taken), a_w (3,) its section's width axis (made normal to direction),
     half_mm (half width, half height) of the section as scanned, edge_mm its edge radius,
     s_range_mm (lo, hi) along the line (from center) the faces are taken on."""
-    a_w = a_w - (a_w @ direction) * direction
-    a_w /= np.linalg.norm(a_w)
-    a_h = np.cross(direction, a_w)
+    a_w, a_h = _across(direction, a_w)
     rel = points_mm - center
     s = rel @ direction
     lo, hi = s_range_mm
@@ -232,9 +238,7 @@ def _past(values: np.ndarray, first: np.ndarray) -> np.ndarray:
 def tilted(direction: np.ndarray, a_w: np.ndarray, tilt: np.ndarray) -> np.ndarray:
     """The unit direction (3,) tilted from direction (3,) by tilt (2,) rad toward (a_w, a_h)
     (a_w (3,) made normal to direction, a_h = direction x a_w)."""
-    a_w = a_w - (a_w @ direction) * direction
-    a_w /= np.linalg.norm(a_w)
-    a_h = np.cross(direction, a_w)
+    a_w, a_h = _across(direction, a_w)
     d = direction + tilt[0] * a_w + tilt[1] * a_h
     return d / np.linalg.norm(d)
 
@@ -247,9 +251,7 @@ def surface_direction(
     inverse-variance mean of the two readings; its standard error the same weights' mean of
     theirs (the same surface points make both readings: their errors are taken as fully
     correlated, which no more than the better one's is honest about)."""
-    a_w = a_w - (a_w @ direction) * direction
-    a_w /= np.linalg.norm(a_w)
-    a_h = np.cross(direction, a_w)
+    a_w, a_h = _across(direction, a_w)
     axes = np.stack([a_w, a_h])  # (2, 3)
     c2 = axes @ cov @ axes.T
     line_var = np.diag(c2).copy()
